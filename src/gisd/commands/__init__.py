@@ -1,0 +1,12 @@
+"""Subcommands of the `gisd` CLI; each module adds its parser and a `handler(args) -> exit code`."""
+
+from __future__ import annotations
+
+COMMANDS: list[str] = []
+
+
+def register_all(subparsers) -> None:
+    import importlib
+
+    for name in COMMANDS:
+        importlib.import_module(f"gisd.commands.{name}").register(subparsers)
