@@ -73,6 +73,7 @@ class Representation:
         name: str = "rep",
         _irreps: tuple["Irrep", ...] | None = None,
         _basis: np.ndarray | None = None,
+        _parts: tuple["Representation", ...] | None = None,
         _checked: bool = False,
     ):
         self.group = group
@@ -93,7 +94,7 @@ class Representation:
             self.size = matrices.shape[1]
             self._matrices = matrices
             self._perms, self._signs = _as_signed_permutations(matrices)
-        self._irreps, self._basis = _irreps, _basis
+        self._irreps, self._basis, self._parts = _irreps, _basis, _parts
         if not _checked:
             self._validate()
 
@@ -227,7 +228,14 @@ class Representation:
     def decompose(self) -> tuple[tuple["Irrep", ...], np.ndarray]:
         """Irreps ρ_k and an orthogonal Q with ρ(g) = Q (⊕_k ρ_k(g)) Qᵀ for every g."""
         if self._irreps is None:
-            self._irreps, self._basis = _decompose(self)
+            if self._parts is not None:  # a direct sum decomposes part by part
+                done = {}
+                for p in self._parts:
+                    done.setdefault(id(p), p.decompose())
+                self._irreps = tuple(i for p in self._parts for i in done[id(p)][0])
+                self._basis = _block_diag([done[id(p)][1] for p in self._parts])
+            else:
+                self._irreps, self._basis = _decompose(self)
         return self._irreps, self._basis
 
     @property
@@ -336,16 +344,14 @@ def direct_sum(reps: Sequence[Representation], name: str | None = None) -> Repre
         if r.group != group:
             raise ValueError(f"cannot add representations of different groups: {group.name} and {r.group.name} ({r.name})")
     name = name or " ⊕ ".join(_collapse([r.name for r in reps]))
-    known = all(r._irreps is not None for r in reps)
-    irr = tuple(i for r in reps for i in r._irreps) if known else None
-    basis = _block_diag([r._basis for r in reps]) if known else None
+    parts = tuple(p for r in reps for p in (r._parts or (r,)))
     if all(r.is_signed_permutation for r in reps):
         offsets = np.cumsum([0] + [r.size for r in reps])
         perms = np.concatenate([r._perms + o for r, o in zip(reps, offsets[:-1])], axis=1)
         signs = np.concatenate([r._signs for r in reps], axis=1)
-        return Representation(group, perms=perms, signs=signs, name=name, _irreps=irr, _basis=basis, _checked=True)
+        return Representation(group, perms=perms, signs=signs, name=name, _parts=parts, _checked=True)
     mats = np.stack([_block_diag([r.matrices[i] for r in reps]) for i in range(group.order)])
-    return Representation(group, mats, name=name, _irreps=irr, _basis=basis, _checked=True)
+    return Representation(group, mats, name=name, _parts=parts, _checked=True)
 
 
 def _collapse(names: list[str]) -> list[str]:
