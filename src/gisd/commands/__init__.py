@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-COMMANDS: list[str] = []
+COMMANDS: list[str] = ["train"]
 
 
 def register_all(subparsers) -> None:

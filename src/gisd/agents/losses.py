@@ -1,0 +1,50 @@
+"""The losses of METRA / GISD and of SAC, as plain functions of tensors (testable one by one)."""
+
+from __future__ import annotations
+
+import torch
+
+
+def skill_reward(phi_s: torch.Tensor, phi_next: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+    # r(s, z, s') = (φ(s') − φ(s))ᵀ z
+    return ((phi_next - phi_s) * z).sum(-1)
+
+
+def constraint_penalty(phi_s: torch.Tensor, phi_next: torch.Tensor, slack: float, reduce: str = "mean") -> torch.Tensor:
+    # min(ε, 1 − ‖φ(s') − φ(s)‖²), the squared norm as a mean over latent dims (METRA's code) or a sum (the papers)
+    sq = (phi_next - phi_s) ** 2
+    dist = sq.mean(-1) if reduce == "mean" else sq.sum(-1)
+    return torch.clamp(1.0 - dist, max=slack)
+
+
+def phi_loss(reward: torch.Tensor, penalty: torch.Tensor, dual_lam: torch.Tensor) -> torch.Tensor:
+    # J_φ = E[r + λ · min(ε, 1 − ‖Δφ‖²)], maximised with λ held fixed
+    return -(reward + dual_lam.detach() * penalty).mean()
+
+
+def dual_loss(log_dual_lam: torch.Tensor, penalty: torch.Tensor) -> torch.Tensor:
+    # J_λ = log λ · E[min(ε, 1 − ‖Δφ‖²)], minimised: λ grows while the constraint is violated (penalty < 0)
+    return log_dual_lam * penalty.detach().mean()
+
+
+def bellman_target(reward: torch.Tensor, next_q: torch.Tensor, next_log_prob: torch.Tensor, alpha: torch.Tensor,
+                   discount: float) -> torch.Tensor:
+    # y = r + γ (min_i Q̄_i(s', a') − α log π(a' | s')),  a' ~ π(· | s'); skill episodes never terminate
+    return reward + discount * (next_q - alpha.detach() * next_log_prob)
+
+
+def actor_loss(q: torch.Tensor, log_prob: torch.Tensor, alpha: torch.Tensor) -> torch.Tensor:
+    # J_π = E[α log π(a | s) − min_i Q_i(s, a)],  a ~ π(· | s)
+    return (alpha.detach() * log_prob - q).mean()
+
+
+def alpha_loss(log_alpha: torch.Tensor, log_prob: torch.Tensor, target_entropy: float) -> torch.Tensor:
+    # J_α = −E[log α · (log π(a | s) + H̄)]: α grows while the entropy is below its target H̄
+    return -(log_alpha * (log_prob.detach() + target_entropy)).mean()
+
+
+@torch.no_grad()
+def polyak_update(target: torch.nn.Module, source: torch.nn.Module, tau: float) -> None:
+    # θ̄ ← (1 − τ) θ̄ + τ θ
+    for t, s in zip(target.parameters(), source.parameters()):
+        t.lerp_(s, tau)

@@ -1,0 +1,266 @@
+"""The networks of skill discovery, built from the environment's symmetry and the chosen method.
+
+METRA: unconstrained MLPs for φ, the actor and the twin critics.
+GISD: φ_F equivariant into the Fourier space of the frequency mask, and an actor/critics chosen by
+`policy`: `equivariant` (Equivariant SAC: actor equivariant, critics invariant by group pooling),
+`partial` (PE-SAC, below) or `plain`.
+
+Partially equivariant SAC (PE-SAC). Symmetry can break locally (contacts, joint limits, a wall that is
+not symmetric). A gate λ(x) ∈ [0, 1], read as the probability that symmetry is broken at the input x,
+mixes an equivariant model and an unconstrained one pointwise:
+    Q(s, z, a) = (1 - λ) Q_inv(s, z, a) + λ Q_free(s, z, a),      μ(s, z) = (1 - λ_π) μ_eq + λ_π μ_free.
+Both component critics are fitted to the same Bellman target as the mixture, so each stays a valid value
+model on its own; the mixture's Bellman error then moves λ toward whichever component fits better at x
+(∂/∂λ of (Q - y)² is 2(Q - y)(Q_free - Q_inv)), and a small prior β·λ pulls it back to the symmetric model
+where both fit equally. λ ≈ 0 is the equivariant model, λ ≈ 1 the unconstrained one. The gates are
+unconstrained networks: where symmetry breaks is itself not symmetric.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from gisd.groups import Representation, direct_sum
+from gisd.nn import EquivariantGaussianPolicy, EquivariantMLP, FlipEquivariantCNN, InvariantMLP, PixelEncoder
+
+
+def mlp(in_dim: int, out_dim: int, hidden: tuple[int, ...], activation=nn.ReLU) -> nn.Sequential:
+    layers, d = [], in_dim
+    for h in hidden:
+        layers += [nn.Linear(d, h), activation()]
+        d = h
+    layers.append(nn.Linear(d, out_dim))
+    return nn.Sequential(*layers)
+
+
+class Normalizer(nn.Module):
+    """x ↦ (x - mean) / std with fixed statistics (METRA's preset normalisation), or the identity."""
+
+    def __init__(self, mean: np.ndarray | None = None, std: np.ndarray | None = None):
+        super().__init__()
+        self.active = mean is not None
+        if self.active:
+            self.register_buffer("mean", torch.as_tensor(mean, dtype=torch.float32))
+            self.register_buffer("std", torch.as_tensor(std, dtype=torch.float32))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self.mean) / self.std if self.active else x
+
+
+def orbit_averaged_statistics(mean: np.ndarray, std: np.ndarray, rep: Representation) -> tuple[np.ndarray, np.ndarray]:
+    """Statistics that keep equivariance: the mean projected on the invariant subspace, (1/|G|) Σ_g ρ(g) m,
+    and the variance averaged over each orbit of coordinates (ρ must be a signed permutation)."""
+    if not rep.is_signed_permutation:
+        raise ValueError("orbit-averaged normalisation needs a signed-permutation observation representation")
+    m = np.mean([rep.apply(g, mean) for g in rep.group], axis=0)
+    var = np.mean([rep.abs().apply(g, std**2) for g in rep.group], axis=0)
+    return m, np.sqrt(var)
+
+
+class Trunk(nn.Module):
+    """Observation → feature vector, with the representation the features carry (None when unconstrained)."""
+
+    def __init__(self, module: nn.Module, out_dim: int, out_rep: Representation | None):
+        super().__init__()
+        self.module, self.out_dim, self.out_rep = module, out_dim, out_rep
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.module(obs)
+
+
+def make_trunk(obs_shape: tuple[int, ...], obs_rep: Representation | None, group, equivariant: bool, normalizer: Normalizer) -> Trunk:
+    """Vector observations pass through the normaliser; pixel stacks through a CNN (one per network, as METRA)."""
+    if len(obs_shape) == 1:
+        return Trunk(normalizer, obs_shape[0], obs_rep if equivariant else None)
+    if equivariant:
+        cnn = FlipEquivariantCNN(in_channels=obs_shape[0], image_size=obs_shape[-1], group=group)
+        return Trunk(cnn, cnn.out_rep.size, cnn.out_rep)
+    cnn = PixelEncoder(in_channels=obs_shape[0], image_size=obs_shape[-1])
+    return Trunk(cnn, cnn.out_dim, None)
+
+
+# ------------------------------------------------------------------ φ
+class Phi(nn.Module):
+    """The state encoder φ (METRA) or φ_F (GISD): obs → R^D."""
+
+    def __init__(self, trunk: Trunk, skill_dim: int, hidden, skill_rep: Representation | None):
+        super().__init__()
+        self.trunk = trunk
+        if skill_rep is None:
+            self.head = mlp(trunk.out_dim, skill_dim, hidden)
+        else:
+            self.head = EquivariantMLP(trunk.out_rep, skill_rep, hidden=hidden)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.head(self.trunk(obs))
+
+
+# ------------------------------------------------------------------ actors
+class PlainActor(nn.Module):
+    def __init__(self, in_dim: int, action_dim: int, hidden):
+        super().__init__()
+        self.net = mlp(in_dim, 2 * action_dim, hidden)
+
+    def forward(self, x):
+        mean, log_std = self.net(x).chunk(2, dim=-1)
+        return mean, log_std.clamp(-5.0, 2.0)
+
+    def prior_loss(self, x):
+        return x.new_zeros(())
+
+
+class EquivariantActor(nn.Module):
+    """π(g·a | g·s, g·z) = π(a | s, z): the mean moves by ρ_A, the log-std by |ρ_A|."""
+
+    def __init__(self, in_rep: Representation, action_rep: Representation, hidden):
+        super().__init__()
+        self.net = EquivariantGaussianPolicy(in_rep, action_rep, hidden=hidden)
+
+    def forward(self, x):
+        return self.net(x)
+
+    def prior_loss(self, x):
+        return x.new_zeros(())
+
+
+class PartialActor(nn.Module):
+    """PE-SAC actor: μ = (1 - λ_π) μ_eq + λ_π μ_free, the same mix for the log-std (see the module docstring)."""
+
+    def __init__(self, in_rep: Representation, action_rep: Representation, hidden, gate_hidden=(256,), prior: float = 1e-3):
+        super().__init__()
+        self.equivariant = EquivariantActor(in_rep, action_rep, hidden)
+        self.free = PlainActor(in_rep.size, action_rep.size, hidden)
+        self.gate_net = mlp(in_rep.size, 1, gate_hidden)
+        nn.init.constant_(self.gate_net[-1].bias, -3.0)  # start (nearly) equivariant
+        self.prior = prior
+
+    def gate(self, x):
+        return torch.sigmoid(self.gate_net(x))
+
+    def forward(self, x):
+        lam = self.gate(x)
+        m_eq, s_eq = self.equivariant(x)
+        m_free, s_free = self.free(x)
+        return (1 - lam) * m_eq + lam * m_free, (1 - lam) * s_eq + lam * s_free
+
+    def prior_loss(self, x):
+        return self.prior * self.gate(x).mean()
+
+
+# ------------------------------------------------------------------ critics
+class PlainCritic(nn.Module):
+    def __init__(self, in_dim: int, hidden):
+        super().__init__()
+        self.net = mlp(in_dim, 1, hidden)
+
+    def forward(self, x):
+        return self.net(x).squeeze(-1)
+
+    def td_loss(self, x, target):
+        return 0.5 * ((self(x) - target) ** 2).mean()
+
+
+class InvariantCritic(PlainCritic):
+    """Q(g·s, g·z, g·a) = Q(s, z, a): an equivariant trunk ending in group pooling."""
+
+    def __init__(self, in_rep: Representation, hidden):
+        nn.Module.__init__(self)
+        self.net = InvariantMLP(in_rep, 1, hidden=hidden)
+
+
+class PartialCritic(nn.Module):
+    """PE-SAC critic: Q = (1 - λ) Q_inv + λ Q_free with a learned symmetry-breaking gate λ(s, z, a)."""
+
+    def __init__(self, in_rep: Representation, hidden, gate_hidden=(256,), prior: float = 1e-3):
+        super().__init__()
+        self.invariant = InvariantCritic(in_rep, hidden)
+        self.free = PlainCritic(in_rep.size, hidden)
+        self.gate_net = mlp(in_rep.size, 1, gate_hidden)
+        nn.init.constant_(self.gate_net[-1].bias, -3.0)
+        self.prior = prior
+
+    def gate(self, x):
+        return torch.sigmoid(self.gate_net(x)).squeeze(-1)
+
+    def components(self, x):
+        return self.gate(x), self.invariant(x), self.free(x)
+
+    def forward(self, x):
+        lam, q_inv, q_free = self.components(x)
+        return (1 - lam) * q_inv + lam * q_free
+
+    def td_loss(self, x, target):
+        lam, q_inv, q_free = self.components(x)
+        q = (1 - lam) * q_inv + lam * q_free
+        mse = lambda v: 0.5 * ((v - target) ** 2).mean()  # noqa: E731
+        return mse(q) + mse(q_inv) + mse(q_free) + self.prior * lam.mean()
+
+
+class SkillActor(nn.Module):
+    """π(a | s, z) over an observation trunk: the skill is concatenated to the trunk's features."""
+
+    def __init__(self, trunk: Trunk, head: nn.Module):
+        super().__init__()
+        self.trunk, self.head = trunk, head
+
+    def inputs(self, obs, z):
+        return torch.cat([self.trunk(obs), z], dim=-1)
+
+    def forward(self, obs, z):
+        return self.head(self.inputs(obs, z))
+
+    def prior_loss(self, obs, z):
+        return self.head.prior_loss(self.inputs(obs, z))
+
+
+class SkillCritic(nn.Module):
+    """Q(s, z, a) over an observation trunk."""
+
+    def __init__(self, trunk: Trunk, head: nn.Module):
+        super().__init__()
+        self.trunk, self.head = trunk, head
+
+    def inputs(self, obs, z, a):
+        return torch.cat([self.trunk(obs), z, a], dim=-1)
+
+    def forward(self, obs, z, a):
+        return self.head(self.inputs(obs, z, a))
+
+    def td_loss(self, obs, z, a, target):
+        return self.head.td_loss(self.inputs(obs, z, a), target)
+
+
+def build_networks(*, obs_shape, action_dim: int, skill_dim: int, hidden, algo: str, policy: str, symmetry,
+                   skill_rep: Representation | None, normalizer_stats=None, gate_prior: float = 1e-3):
+    """φ, actor and two critics for METRA (algo='metra') or GISD (algo='gisd', with `policy`)."""
+    group = symmetry.group if symmetry is not None else None
+    obs_rep = symmetry.obs_rep if symmetry is not None else None
+
+    def normalizer():
+        return Normalizer(*normalizer_stats) if normalizer_stats is not None else Normalizer()
+
+    gisd = algo == "gisd"
+    phi = Phi(make_trunk(obs_shape, obs_rep, group, gisd, normalizer()), skill_dim, hidden, skill_rep if gisd else None)
+    symmetric_policy = gisd and policy in ("equivariant", "partial")
+
+    def actor():
+        trunk = make_trunk(obs_shape, obs_rep, group, symmetric_policy, normalizer())
+        if not symmetric_policy:
+            return SkillActor(trunk, PlainActor(trunk.out_dim + skill_dim, action_dim, hidden))
+        in_rep = direct_sum([trunk.out_rep, skill_rep])
+        cls = EquivariantActor if policy == "equivariant" else PartialActor
+        kwargs = {} if policy == "equivariant" else {"prior": gate_prior}
+        return SkillActor(trunk, cls(in_rep, symmetry.action_rep, hidden, **kwargs))
+
+    def critic():
+        trunk = make_trunk(obs_shape, obs_rep, group, symmetric_policy, normalizer())
+        if not symmetric_policy:
+            return SkillCritic(trunk, PlainCritic(trunk.out_dim + skill_dim + action_dim, hidden))
+        in_rep = direct_sum([trunk.out_rep, skill_rep, symmetry.action_rep])
+        if policy == "equivariant":
+            return SkillCritic(trunk, InvariantCritic(in_rep, hidden))
+        return SkillCritic(trunk, PartialCritic(in_rep, hidden, prior=gate_prior))
+
+    return phi, actor(), critic(), critic()

@@ -1,0 +1,107 @@
+"""`gisd train`: one skill-discovery run (METRA or GISD) into a run folder."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+from gisd.errors import UserError
+
+DEFAULT_PRESET = "arena-gisd"
+
+
+def register(sub) -> None:
+    p = sub.add_parser("train", help="train skills (METRA or GISD); plain `gisd train` runs a few-minute CPU demo",
+                       description="Train a skill-discovery run. Options left out come from the preset "
+                                   f"(default {DEFAULT_PRESET}, or ENV-ALGO when --env/--algo are given).")
+    p.add_argument("--preset", help="ant-metra, ant-gisd, quadruped-metra, quadruped-gisd, arena-metra, arena-gisd")
+    p.add_argument("--env", help="environment short name (arena, ant, quadruped, …)")
+    p.add_argument("--algo", choices=["metra", "gisd"])
+    p.add_argument("--policy", choices=["equivariant", "partial", "plain"], help="GISD's SAC variant")
+    p.add_argument("--irreps", help="frequency mask of GISD skills, e.g. rot1, trivial, 'trivial,flip,trivial,flip'")
+    p.add_argument("--steps", type=_positive_int, help="total environment steps")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--out", type=Path, help="run folder (default runs/PRESET-seedN)")
+    p.add_argument("--device", help="auto (default), cpu, cuda, cuda:N")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    p.add_argument("--set", dest="overrides", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="override any config field, typed (e.g. hidden=256,256 lr=3e-4 eval_every=5)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(handler=run)
+
+
+def _positive_int(text: str) -> int:
+    import argparse
+
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
+    return v
+
+
+def parse_override(cfg, item: str) -> tuple[str, object]:
+    """KEY=VALUE, converted to the type of the config field KEY."""
+    key, sep, value = item.partition("=")
+    fields = {f.name: f for f in dataclasses.fields(cfg)}
+    if not sep:
+        raise UserError(f"--set expects KEY=VALUE, got {item!r}")
+    if key not in fields:
+        raise UserError(f"--set: unknown config field {key!r}; valid: {', '.join(fields)}")
+    current = getattr(cfg, key)
+    try:
+        if isinstance(current, bool):
+            if value.lower() not in ("true", "false", "1", "0", "yes", "no"):
+                raise ValueError
+            return key, value.lower() in ("true", "1", "yes")
+        if isinstance(current, tuple):
+            return key, tuple(int(v) for v in value.split(",") if v.strip())
+        return key, type(current)(value)
+    except ValueError:
+        raise UserError(f"--set {key}: cannot read {value!r} as {type(current).__name__}") from None
+
+
+def resolve_config(args):
+    """The preset (or, on --resume without --preset, the run's saved config), then the explicit flags."""
+    from gisd.training.config import Config, default_preset_for, preset
+
+    explicit = {k: getattr(args, k) for k in ("env", "algo", "policy", "irreps", "steps", "seed", "device") if getattr(args, k) is not None}
+    if args.resume and args.out is None:
+        raise UserError("--resume needs --out, the run folder to continue")
+    if args.preset:
+        cfg = preset(args.preset)
+    elif args.resume:
+        cfg = Config.load(args.out / "config.json")
+    else:
+        name = default_preset_for(explicit.get("env", "arena"), explicit.get("algo", "gisd"))
+        cfg = preset(name or DEFAULT_PRESET)
+    for item in args.overrides:
+        k, v = parse_override(cfg, item)
+        explicit[k] = v
+    explicit["progress"] = not args.no_progress and sys.stderr.isatty()
+    cfg = cfg.override(**explicit)
+    cfg.validate()
+    out = args.out or Path("runs") / f"{args.preset or f'{cfg.env}-{cfg.algo}'}-seed{cfg.seed}"
+    return cfg, out
+
+
+def run(args) -> int:
+    from gisd.agents.skill_discovery import NonFiniteError
+    from gisd.training.trainer import Trainer
+
+    cfg, out = resolve_config(args)
+    trainer = Trainer(cfg, out, resume=args.resume)
+    print(f"run folder: {out}  ({cfg.algo} on {cfg.env}, {cfg.steps:,} env steps, device {trainer.device}, "
+          f"replay buffer {trainer.buffer.nbytes / 2**20:.0f} MiB)", flush=True)
+    try:
+        last = trainer.train()
+    except NonFiniteError as exc:
+        print(f"gisd train: stopped: {exc}; the last good checkpoint in {out} is kept", file=sys.stderr)
+        return 1
+    cov = last.get("coverage")
+    print(f"done: {trainer.env_steps:,} env steps, coverage {cov if cov is not None else 'n/a'} cells; "
+          f"skill plot {out / 'skills.png'}, metrics {out / 'metrics.csv'}", flush=True)
+    return 0

@@ -1,0 +1,1 @@
+"""Measuring skills: coverage, skill plots, orbit consistency."""

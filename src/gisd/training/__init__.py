@@ -1,0 +1,1 @@
+"""Running skill discovery: configuration and presets, the replay buffer, the loop, checkpoints."""

@@ -1,0 +1,155 @@
+"""Typed configuration of a skill-discovery run, its presets, and how it is saved beside every run.
+
+The defaults are METRA's (official code, state-based Ant); a preset changes only what differs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from gisd.errors import UserError
+
+
+@dataclass
+class Config:
+    """Everything that defines a run. Saved as `config.json` in the run folder."""
+
+    env: str = "arena"
+    """Environment short name (see `gisd.envs.ENVS`)."""
+    algo: str = "gisd"
+    """`metra` (unconstrained φ and SAC) or `gisd` (equivariant φ_F into the Fourier space)."""
+    policy: str = "equivariant"
+    """GISD's SAC: `equivariant` (actor equivariant, critics invariant), `partial` (PE-SAC gates), `plain`."""
+    irreps: str = ""
+    """Frequency mask for GISD skills, e.g. `rot1` (empty: the environment's default)."""
+    skill_dim: int = 2
+    """Latent skill dimension D for METRA (GISD's follows from `irreps`)."""
+    steps: int = 200_000
+    """Total environment steps."""
+    seed: int = 0
+    device: str = "auto"
+    """`auto` (CUDA when present), `cpu`, `cuda`, `cuda:1`, …"""
+
+    # collection: 8 trajectories of one episode each, then `grad_steps` updates (METRA: 1,600 steps : 50 updates)
+    num_envs: int = 8
+    grad_steps: int = 50
+    learning_starts: int = 10_000
+    buffer_size: int = 1_000_000
+
+    # networks and optimisation (METRA: 2×1024 MLPs, Adam 1e-4 everywhere, batch 256)
+    hidden: tuple[int, ...] = (1024, 1024)
+    lr: float = 1e-4
+    batch_size: int = 256
+    discount: float = 0.99
+    tau: float = 5e-3
+    alpha_init: float = 0.01
+    target_entropy_scale: float = 0.5
+    """Target entropy = -scale · |A| (METRA: -|A|/2)."""
+
+    # the Lipschitz constraint and its dual variable
+    dual_lam_init: float = 30.0
+    dual_slack: float = 1e-3
+    constraint: str = "mean"
+    """`mean` over latent dimensions (METRA's code: ‖Δφ‖² ≤ D) or `sum` (the papers: ‖Δφ‖² ≤ 1)."""
+    normalize_obs: str = "none"
+    """`none`, `preset` (METRA's fixed Ant statistics) or `orbit` (the same, averaged over group orbits)."""
+    partial_gate_prior: float = 1e-3
+    """PE-SAC: weight of the prior that pulls the symmetry-breaking gate toward 0."""
+
+    # evaluation, logging, checkpoints
+    eval_every: int = 10
+    """Evaluate (coverage of `eval_skills` skills, skill plot) every this many epochs."""
+    eval_skills: int = 48
+    checkpoint_every: int = 10
+    keep_checkpoints: int = 2
+    progress: bool = True
+
+    def validate(self) -> None:
+        from gisd.envs import ENVS
+
+        if self.env not in ENVS:
+            raise UserError(f"unknown environment {self.env!r}; valid: {', '.join(ENVS)}")
+        if self.algo not in ("metra", "gisd"):
+            raise UserError(f"unknown algorithm {self.algo!r}; valid: metra, gisd")
+        if self.policy not in ("equivariant", "partial", "plain"):
+            raise UserError(f"unknown policy {self.policy!r}; valid: equivariant, partial, plain")
+        if self.constraint not in ("mean", "sum"):
+            raise UserError(f"unknown constraint {self.constraint!r}; valid: mean, sum")
+        if self.normalize_obs not in ("none", "preset", "orbit"):
+            raise UserError(f"unknown normalize_obs {self.normalize_obs!r}; valid: none, preset, orbit")
+        for name in ("steps", "num_envs", "grad_steps", "batch_size", "buffer_size", "skill_dim", "eval_every", "eval_skills", "checkpoint_every", "keep_checkpoints"):
+            if getattr(self, name) < 1:
+                raise UserError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.learning_starts < 0:
+            raise UserError(f"learning_starts must be >= 0, got {self.learning_starts}")
+        if not self.hidden or any(h < 1 for h in self.hidden):
+            raise UserError(f"hidden must be a non-empty list of positive widths, got {self.hidden}")
+        for name in ("lr", "tau", "alpha_init", "dual_lam_init"):
+            if not getattr(self, name) > 0:
+                raise UserError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not 0 <= self.discount < 1:
+            raise UserError(f"discount must be in [0, 1), got {self.discount}")
+
+    # ---------------------------------------------------------------- saving
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["hidden"] = list(self.hidden)
+        return d
+
+    def save(self, path: Path) -> None:
+        from gisd.training.checkpoint import atomic_write_text
+
+        atomic_write_text(path, json.dumps(self.to_dict(), indent=2) + "\n")
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Config":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise UserError(f"unknown config field(s) {unknown}")
+        d = dict(d)
+        if "hidden" in d:
+            d["hidden"] = tuple(d["hidden"])
+        return cls(**d)
+
+    @classmethod
+    def load(cls, path: Path) -> "Config":
+        try:
+            return cls.from_dict(json.loads(Path(path).read_text()))
+        except FileNotFoundError:
+            raise UserError(f"{path} not found: not a run folder") from None
+        except json.JSONDecodeError as exc:
+            raise UserError(f"{path} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+
+    def override(self, **changes) -> "Config":
+        return dataclasses.replace(self, **changes)
+
+
+ANT = dict(env="ant", num_envs=8, grad_steps=50, steps=10_000_000, eval_every=50, checkpoint_every=10)
+QUADRUPED = dict(env="quadruped", num_envs=8, grad_steps=200, buffer_size=300_000, skill_dim=4, steps=6_000_000, eval_every=50)
+# The arena is the laptop-sized benchmark: small networks and a higher update ratio learn in minutes.
+ARENA = dict(env="arena", hidden=(256, 256), lr=3e-4, num_envs=8, grad_steps=100, learning_starts=2_000, buffer_size=200_000, steps=80_000, eval_every=10, checkpoint_every=10)
+
+PRESETS: dict[str, dict] = {
+    "ant-metra": dict(ANT, algo="metra", normalize_obs="preset"),
+    "ant-gisd": dict(ANT, algo="gisd", policy="partial", irreps="rot1"),
+    "quadruped-metra": dict(QUADRUPED, algo="metra"),
+    "quadruped-gisd": dict(QUADRUPED, algo="gisd", policy="equivariant", irreps="trivial,flip,trivial,flip"),
+    "arena-metra": dict(ARENA, algo="metra"),
+    "arena-gisd": dict(ARENA, algo="gisd", policy="equivariant", irreps="rot1"),
+}
+
+
+def preset(name: str) -> Config:
+    if name not in PRESETS:
+        raise UserError(f"unknown preset {name!r}; valid: {', '.join(PRESETS)}")
+    return Config(**PRESETS[name])
+
+
+def default_preset_for(env: str, algo: str) -> str | None:
+    name = f"{env}-{algo}"
+    return name if name in PRESETS else None
+
