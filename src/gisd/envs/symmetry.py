@@ -22,7 +22,7 @@ force, symmetric under quarter turns of the plane:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Protocol, runtime_checkable
+from typing import Callable, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
@@ -41,6 +41,11 @@ class Symmetry:
         defaults to applying `obs_rep` to the last axis.
     :param skill_irreps: the default frequency mask for GISD skills on this environment (see `parse_irreps`).
     :param xy_rep: how the (x, y) position reported in `info["xy"]` transforms (for orbit plots).
+    :param obs_groups: names for sets of indices of the flattened observation ("torso xy", "ankles", …),
+        so that the symmetry checker reports errors by meaning rather than by index.
+    :param state_groups: the same for the state vector from `get_state()`.
+    :param obs_tol: the largest observation error the checker accepts, when observations cannot match to
+        machine precision (rendered pixels); None uses the checker's tolerance.
     """
 
     group: PlanarGroup
@@ -51,6 +56,9 @@ class Symmetry:
     skill_irreps: str = "rot1"
     xy_rep: Representation | None = None
     extra: dict = field(default_factory=dict)
+    obs_groups: dict[str, Sequence[int] | slice] | None = None
+    state_groups: dict[str, Sequence[int] | slice] | None = None
+    obs_tol: float | None = None
 
     def __post_init__(self):
         for name in ("action_rep", "state_rep", "obs_rep", "xy_rep"):
@@ -85,9 +93,24 @@ class Symmetry:
             obs_dim = int(np.prod(env.observation_space.shape))
             if self.obs_rep.size != obs_dim:
                 raise ValueError(f"observation representation has size {self.obs_rep.size} but the observation space has size {obs_dim}")
+            _check_groups("obs_groups", self.obs_groups, obs_dim)
         state = env.unwrapped.get_state()
         if self.state_rep.size != state.shape[-1]:
             raise ValueError(f"state representation has size {self.state_rep.size} but get_state() returns a vector of size {state.shape[-1]}")
+        _check_groups("state_groups", self.state_groups, self.state_rep.size)
+
+
+def group_indices(groups: dict[str, Sequence[int] | slice] | None, size: int) -> dict[str, np.ndarray] | None:
+    """Named index groups (slices or index lists) as integer arrays into a vector of `size` entries."""
+    if groups is None:
+        return None
+    return {name: np.arange(size)[idx] if isinstance(idx, slice) else np.asarray(idx, dtype=np.int64) for name, idx in groups.items()}
+
+
+def _check_groups(what: str, groups, size: int) -> None:
+    for name, idx in (group_indices(groups, size) or {}).items():
+        if idx.size == 0 or idx.min() < 0 or idx.max() >= size:
+            raise ValueError(f"Symmetry.{what}[{name!r}] = {idx.tolist()} does not index a vector of size {size}")
 
 
 @runtime_checkable
