@@ -1,0 +1,47 @@
+"""A module whose weights are assembled from free parameters, with the assembly cached for inference."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+class AssembledModule(nn.Module):
+    """Base for layers whose weights are a function `assemble()` of their own parameters.
+
+    A forward pass that needs a parameter gradient (grad mode on and a parameter requiring grad)
+    assembles afresh; any other pass reuses the last assembly while every parameter's version
+    counter, storage, dtype and device are unchanged. Optimizer steps, `load_state_dict`, `.to()`
+    and in-place updates under `torch.no_grad()` (e.g. `target.lerp_(online, tau)`) bump the version
+    and so invalidate the cache; writes through `.data` do not: call `clear_cache()` after them.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._cache: tuple | None = None
+
+    def assemble(self) -> tuple[torch.Tensor, ...]:
+        raise NotImplementedError
+
+    def _key(self) -> tuple:
+        return tuple((p._version, p.data_ptr(), p.dtype, p.device) for p in self.parameters(recurse=False))
+
+    def weights(self) -> tuple[torch.Tensor, ...]:
+        """The assembled tensors: fresh (differentiable) when a parameter gradient is needed, else cached."""
+        if torch.is_grad_enabled() and any(p.requires_grad for p in self.parameters(recurse=False)):
+            out = self.assemble()
+            self._cache = (self._key(), tuple(None if t is None else t.detach() for t in out))
+            return out
+        key = self._key()
+        # a tensor made under inference_mode cannot be saved for a later backward through the input
+        stale = self._cache is None or self._cache[0] != key
+        if not stale and not torch.is_inference_mode_enabled():
+            stale = any(t is not None and t.is_inference() for t in self._cache[1])
+        if stale:
+            with torch.no_grad():
+                self._cache = (key, self.assemble())
+        return self._cache[1]
+
+    def clear_cache(self) -> None:
+        """Forget the assembled weights; needed only after writing parameters through `.data`."""
+        self._cache = None
