@@ -1,11 +1,12 @@
 """Cost of exact C4 equivariance: an EquivariantMLP 29 → 1024 → 1024 → 2 against a plain MLP of the same widths.
 
-Ant's 29-d METRA observation with the C4 action, output the 2-D rot1 irrep, batch 256, CPU.
+Ant's 29-d METRA observation (qpos[:15] ⊕ qvel[:14]) with its C4 action as `gisd.envs.ant` declares it,
+output the 2-D rot1 irrep, hidden layers 256 regular fields each, batch 256, CPU.
 Both networks run in the same process, interleaved repetition by repetition, and the medians are
 compared, so machine load affects both alike. Prints milliseconds and ratios (equivariant / plain):
 training = forward + backward + Adam step; inference = eval mode under no_grad (cached weight).
 
-    python benchmarks/bench_equivariant_mlp.py [--reps 30] [--threads N]
+    python benchmarks/bench_equivariant_mlp.py [--reps 40] [--threads N]
 """
 
 from __future__ import annotations
@@ -17,31 +18,9 @@ import time
 import torch
 from torch import nn
 
-from gisd.groups import CyclicGroup, signed_permutation_representation
+from gisd.envs.ant import ant_state_representation
+from gisd.groups import CyclicGroup
 from gisd.nn import EquivariantMLP
-
-
-def ant_observation_rep():
-    """ρ_S for Ant's 29-d observation: qpos[:15] then qvel[:14], under the generator g (a 90° turn).
-
-    g: (x, y) → (-y, x) for position, linear and angular velocity; quaternion (w, x, y, z) → (w, -y, x, z);
-    hip_{k+1}' = hip_k, ankle_{k+1}' = s_k s_{k+1} ankle_k with s = (+, -, -, +), joint velocities alike.
-    Written as ρ(g) e_j = signs[j] e_{perm[j]}: coordinate j moves to perm[j], times signs[j].
-    """
-    perm, signs = list(range(29)), [1] * 29
-
-    def planar(i):  # x → y (+), y → x (-)
-        perm[i], perm[i + 1], signs[i], signs[i + 1] = i + 1, i, 1, -1
-
-    def legs(start):  # hip_k, ankle_k at start + 2(k-1)
-        s = [1, -1, -1, 1]
-        for k in range(4):
-            nxt = (k + 1) % 4
-            perm[start + 2 * k], perm[start + 2 * k + 1] = start + 2 * nxt, start + 2 * nxt + 1
-            signs[start + 2 * k + 1] = s[k] * s[nxt]
-
-    planar(0), planar(4), legs(7), planar(15), planar(18), legs(21)
-    return signed_permutation_representation(CyclicGroup(4), [(perm, signs)], name="ant_obs")
 
 
 def plain_mlp(sizes):
@@ -53,7 +32,7 @@ def plain_mlp(sizes):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--reps", type=int, default=30)
+    parser.add_argument("--reps", type=int, default=40)
     parser.add_argument("--batch", type=int, default=256)
     parser.add_argument("--threads", type=int, default=None)
     args = parser.parse_args()
@@ -62,7 +41,7 @@ def main():
     torch.manual_seed(0)
 
     C4 = CyclicGroup(4)
-    rep_in, rep_out = ant_observation_rep(), C4.irrep(1)
+    rep_in, rep_out = ant_state_representation(), C4.irrep(1)  # the 29-d observation; rot1 is 2-D
     nets = {
         "plain": plain_mlp([29, 1024, 1024, 2]),
         "equivariant": EquivariantMLP(rep_in, rep_out, hidden=(1024, 1024)),
