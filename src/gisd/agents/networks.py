@@ -9,11 +9,19 @@ Partially equivariant SAC (PE-SAC). Symmetry can break locally (contacts, joint 
 not symmetric). A gate λ(x) ∈ [0, 1], read as the probability that symmetry is broken at the input x,
 mixes an equivariant model and an unconstrained one pointwise:
     Q(s, z, a) = (1 - λ) Q_inv(s, z, a) + λ Q_free(s, z, a),      μ(s, z) = (1 - λ_π) μ_eq + λ_π μ_free.
-Both component critics are fitted to the same Bellman target as the mixture, so each stays a valid value
-model on its own; the mixture's Bellman error then moves λ toward whichever component fits better at x
-(∂/∂λ of (Q - y)² is 2(Q - y)(Q_free - Q_inv)), and a small prior β·λ pulls it back to the symmetric model
-where both fit equally. λ ≈ 0 is the equivariant model, λ ≈ 1 the unconstrained one. The gates are
-unconstrained networks: where symmetry breaks is itself not symmetric.
+Both critics are trained everywhere on the Bellman target of the mixed target critics, and the free actor
+on its own SAC loss beside the mixture's, so the unconstrained model is ready wherever the gate turns to it.
+The gate learns where the symmetry breaks from the unconstrained model itself: where the data are
+symmetric, a well-fitted Q_free agrees with its own group average Q̄_free(x) = (1/|G|) Σ_g Q_free(g·x);
+where they are not, it cannot. The gate is regressed (cross-entropy) onto
+    λ*(x) = d(x)² / (d(x)² + σ²),   d(x) = Q_free(x) − Q̄_free(x),
+with the tolerance σ² = κ · Var(y) a fraction κ of the spread of the Bellman targets in the batch (a fitted
+network never matches its group average exactly off the training points, so the scale must not shrink
+as the free critic overfits). λ rises where the discrepancy stands out and falls back where it does not.
+The actor's gate uses the same rule on μ_free and its group average ρ_A(g)⁻¹ μ_free(g·x), with σ² = κ·Var(μ_free). The gates themselves are
+unconstrained networks (where symmetry breaks is itself not symmetric), they start near 0 (equivariant),
+and the mixtures use them without gradient. The unconstrained components are narrower than the
+equivariant ones by default (`partial_free_hidden`), which keeps PE-SAC's cost close to Equivariant SAC's.
 """
 
 from __future__ import annotations
@@ -107,46 +115,80 @@ class PlainActor(nn.Module):
         mean, log_std = self.net(x).chunk(2, dim=-1)
         return mean, log_std.clamp(-5.0, 2.0)
 
-    def prior_loss(self, x):
+    def extra_policies(self, x):
+        """Further policies trained on the SAC actor loss beside the acting one (PE-SAC's components)."""
+        return []
+
+    def aux_loss(self, x):
         return x.new_zeros(())
 
 
-class EquivariantActor(nn.Module):
+class EquivariantActor(PlainActor):
     """π(g·a | g·s, g·z) = π(a | s, z): the mean moves by ρ_A, the log-std by |ρ_A|."""
 
     def __init__(self, in_rep: Representation, action_rep: Representation, hidden):
-        super().__init__()
+        nn.Module.__init__(self)
         self.net = EquivariantGaussianPolicy(in_rep, action_rep, hidden=hidden)
 
     def forward(self, x):
         return self.net(x)
 
-    def prior_loss(self, x):
-        return x.new_zeros(())
+
+class GroupAverage(nn.Module):
+    """f̄(x) = (1/|G|) Σ_g ρ_out(g)⁻¹ f(ρ_in(g) x): the equivariant part of any function f."""
+
+    def __init__(self, rep_in: Representation, rep_out: Representation | None):
+        super().__init__()
+        self.register_buffer("m_in", torch.as_tensor(rep_in.matrices, dtype=torch.float32))
+        out = None if rep_out is None else torch.as_tensor(rep_out.matrices, dtype=torch.float32)
+        self.invariant = out is None
+        if out is not None:
+            self.register_buffer("m_out", out)
+
+    def forward(self, f, x):
+        gx = torch.einsum("gij,bj->gbi", self.m_in, x)
+        fx = f(gx.reshape(-1, x.shape[-1])).reshape(self.m_in.shape[0], x.shape[0], -1)
+        if not self.invariant:  # ρ(g)⁻¹ = ρ(g)ᵀ
+            fx = torch.einsum("gji,gbj->gbi", self.m_out, fx)
+        return fx.mean(0)
 
 
-class PartialActor(nn.Module):
+def gate_target(discrepancy_sq: torch.Tensor, noise: torch.Tensor | float) -> torch.Tensor:
+    # λ* = d² / (d² + σ²): near 1 where the unconstrained model departs from its group average beyond the noise
+    return discrepancy_sq / (discrepancy_sq + noise + 1e-8)
+
+
+class PartialActor(PlainActor):
     """PE-SAC actor: μ = (1 - λ_π) μ_eq + λ_π μ_free, the same mix for the log-std (see the module docstring)."""
 
-    def __init__(self, in_rep: Representation, action_rep: Representation, hidden, gate_hidden=(256,), prior: float = 1e-3):
-        super().__init__()
+    def __init__(self, in_rep: Representation, action_rep: Representation, hidden, free_hidden=(256, 256),
+                 gate_hidden=(256,), tolerance: float = 0.1):
+        nn.Module.__init__(self)
         self.equivariant = EquivariantActor(in_rep, action_rep, hidden)
-        self.free = PlainActor(in_rep.size, action_rep.size, hidden)
+        self.free = PlainActor(in_rep.size, action_rep.size, free_hidden)
         self.gate_net = mlp(in_rep.size, 1, gate_hidden)
         nn.init.constant_(self.gate_net[-1].bias, -3.0)  # start (nearly) equivariant
-        self.prior = prior
+        self.average = GroupAverage(in_rep, action_rep)
+        self.tolerance = tolerance
 
     def gate(self, x):
         return torch.sigmoid(self.gate_net(x))
 
     def forward(self, x):
-        lam = self.gate(x)
+        lam = self.gate(x).detach()
         m_eq, s_eq = self.equivariant(x)
         m_free, s_free = self.free(x)
         return (1 - lam) * m_eq + lam * m_free, (1 - lam) * s_eq + lam * s_free
 
-    def prior_loss(self, x):
-        return self.prior * self.gate(x).mean()
+    def extra_policies(self, x):
+        return [self.free(x)]
+
+    def aux_loss(self, x):
+        with torch.no_grad():
+            mean = self.free(x)[0]
+            d2 = ((mean - self.average(lambda v: self.free(v)[0], x)) ** 2).mean(-1, keepdim=True)
+            target = gate_target(d2, self.tolerance * mean.var(0).mean())
+        return nn.functional.binary_cross_entropy(self.gate(x), target)
 
 
 # ------------------------------------------------------------------ critics
@@ -173,29 +215,30 @@ class InvariantCritic(PlainCritic):
 class PartialCritic(nn.Module):
     """PE-SAC critic: Q = (1 - λ) Q_inv + λ Q_free with a learned symmetry-breaking gate λ(s, z, a)."""
 
-    def __init__(self, in_rep: Representation, hidden, gate_hidden=(256,), prior: float = 1e-3):
+    def __init__(self, in_rep: Representation, hidden, free_hidden=(256, 256), gate_hidden=(256,), tolerance: float = 0.1):
         super().__init__()
+        self.tolerance = tolerance
         self.invariant = InvariantCritic(in_rep, hidden)
-        self.free = PlainCritic(in_rep.size, hidden)
+        self.free = PlainCritic(in_rep.size, free_hidden)
         self.gate_net = mlp(in_rep.size, 1, gate_hidden)
         nn.init.constant_(self.gate_net[-1].bias, -3.0)
-        self.prior = prior
+        self.average = GroupAverage(in_rep, None)
 
     def gate(self, x):
         return torch.sigmoid(self.gate_net(x)).squeeze(-1)
 
-    def components(self, x):
-        return self.gate(x), self.invariant(x), self.free(x)
-
     def forward(self, x):
-        lam, q_inv, q_free = self.components(x)
-        return (1 - lam) * q_inv + lam * q_free
+        lam = self.gate(x).detach()
+        return (1 - lam) * self.invariant(x) + lam * self.free(x)
 
     def td_loss(self, x, target):
-        lam, q_inv, q_free = self.components(x)
-        q = (1 - lam) * q_inv + lam * q_free
-        mse = lambda v: 0.5 * ((v - target) ** 2).mean()  # noqa: E731
-        return mse(q) + mse(q_inv) + mse(q_free) + self.prior * lam.mean()
+        q_free = self.free(x)
+        free_err = ((q_free - target) ** 2).mean()
+        with torch.no_grad():
+            d2 = (q_free - self.average(self.free, x).squeeze(-1)) ** 2
+            lam_target = gate_target(d2, self.tolerance * target.var())
+        gate_loss = nn.functional.binary_cross_entropy(self.gate(x), lam_target)
+        return self.invariant.td_loss(x, target) + 0.5 * free_err + gate_loss
 
 
 class SkillActor(nn.Module):
@@ -211,8 +254,11 @@ class SkillActor(nn.Module):
     def forward(self, obs, z):
         return self.head(self.inputs(obs, z))
 
-    def prior_loss(self, obs, z):
-        return self.head.prior_loss(self.inputs(obs, z))
+    def extra_policies(self, obs, z):
+        return self.head.extra_policies(self.inputs(obs, z))
+
+    def aux_loss(self, obs, z):
+        return self.head.aux_loss(self.inputs(obs, z))
 
 
 class SkillCritic(nn.Module):
@@ -233,7 +279,8 @@ class SkillCritic(nn.Module):
 
 
 def build_networks(*, obs_shape, action_dim: int, skill_dim: int, hidden, algo: str, policy: str, symmetry,
-                   skill_rep: Representation | None, normalizer_stats=None, gate_prior: float = 1e-3):
+                   skill_rep: Representation | None, normalizer_stats=None, free_hidden=(256, 256),
+                   gate_tolerance: float = 0.1):
     """φ, actor and two critics for METRA (algo='metra') or GISD (algo='gisd', with `policy`)."""
     group = symmetry.group if symmetry is not None else None
     obs_rep = symmetry.obs_rep if symmetry is not None else None
@@ -251,7 +298,7 @@ def build_networks(*, obs_shape, action_dim: int, skill_dim: int, hidden, algo: 
             return SkillActor(trunk, PlainActor(trunk.out_dim + skill_dim, action_dim, hidden))
         in_rep = direct_sum([trunk.out_rep, skill_rep])
         cls = EquivariantActor if policy == "equivariant" else PartialActor
-        kwargs = {} if policy == "equivariant" else {"prior": gate_prior}
+        kwargs = {} if policy == "equivariant" else {"free_hidden": free_hidden, "tolerance": gate_tolerance}
         return SkillActor(trunk, cls(in_rep, symmetry.action_rep, hidden, **kwargs))
 
     def critic():
@@ -261,6 +308,6 @@ def build_networks(*, obs_shape, action_dim: int, skill_dim: int, hidden, algo: 
         in_rep = direct_sum([trunk.out_rep, skill_rep, symmetry.action_rep])
         if policy == "equivariant":
             return SkillCritic(trunk, InvariantCritic(in_rep, hidden))
-        return SkillCritic(trunk, PartialCritic(in_rep, hidden, prior=gate_prior))
+        return SkillCritic(trunk, PartialCritic(in_rep, hidden, free_hidden=free_hidden, tolerance=gate_tolerance))
 
     return phi, actor(), critic(), critic()

@@ -107,8 +107,11 @@ class SkillAgent(torch.nn.Module):
         # 4. actor
         mean, log_std = self.actor(obs, z)
         new_action, log_prob = tanh_gaussian_sample(mean, log_std)
-        q = torch.min(self.critic1(obs, z, new_action), self.critic2(obs, z, new_action))
-        actor_loss = losses.actor_loss(q, log_prob, alpha) + self.actor.prior_loss(obs, z)
+        actor_loss = losses.actor_loss(self.min_q(obs, z, new_action), log_prob, alpha)
+        for m, s in self.actor.extra_policies(obs, z):  # PE-SAC trains each component on its own loss
+            a_k, lp_k = tanh_gaussian_sample(m, s)
+            actor_loss = actor_loss + losses.actor_loss(self.min_q(obs, z, a_k), lp_k, alpha)
+        actor_loss = actor_loss + self.actor.aux_loss(obs, z)
         self._step("actor", actor_loss)
 
         # 5. α
@@ -125,6 +128,9 @@ class SkillAgent(torch.nn.Module):
             "reward": r.mean(), "dual_lam": dual_lam.detach(), "alpha": alpha,
             "phi_step": ((phi_next - phi_s) ** 2).sum(-1).sqrt().mean().detach(), "entropy": -log_prob.mean().detach(),
         }
+
+    def min_q(self, obs, z, a):
+        return torch.min(self.critic1(obs, z, a), self.critic2(obs, z, a))
 
     # ---------------------------------------------------------------- checkpoints
     def training_state(self) -> dict:

@@ -56,8 +56,11 @@ class Config:
     """`mean` over latent dimensions (METRA's code: ‖Δφ‖² ≤ D) or `sum` (the papers: ‖Δφ‖² ≤ 1)."""
     normalize_obs: str = "none"
     """`none`, `preset` (METRA's fixed Ant statistics) or `orbit` (the same, averaged over group orbits)."""
-    partial_gate_prior: float = 1e-3
-    """PE-SAC: weight of the prior that pulls the symmetry-breaking gate toward 0."""
+    partial_free_hidden: tuple[int, ...] = (256, 256)
+    """PE-SAC: widths of the unconstrained actor and critics (they model only where symmetry breaks)."""
+    partial_gate_tolerance: float = 0.1
+    """PE-SAC: κ, the gate calls symmetry broken where the free model departs from its group average by more
+    than about √κ of the spread of its targets."""
 
     # evaluation, logging, checkpoints
     eval_every: int = 10
@@ -85,8 +88,10 @@ class Config:
                 raise UserError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.learning_starts < 0:
             raise UserError(f"learning_starts must be >= 0, got {self.learning_starts}")
-        if not self.hidden or any(h < 1 for h in self.hidden):
-            raise UserError(f"hidden must be a non-empty list of positive widths, got {self.hidden}")
+        for name in ("hidden", "partial_free_hidden"):
+            widths = getattr(self, name)
+            if not widths or any(h < 1 for h in widths):
+                raise UserError(f"{name} must be a non-empty list of positive widths, got {widths}")
         for name in ("lr", "tau", "alpha_init", "dual_lam_init"):
             if not getattr(self, name) > 0:
                 raise UserError(f"{name} must be > 0, got {getattr(self, name)}")
@@ -97,6 +102,7 @@ class Config:
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["hidden"] = list(self.hidden)
+        d["partial_free_hidden"] = list(self.partial_free_hidden)
         return d
 
     def save(self, path: Path) -> None:
@@ -111,8 +117,9 @@ class Config:
         if unknown:
             raise UserError(f"unknown config field(s) {unknown}")
         d = dict(d)
-        if "hidden" in d:
-            d["hidden"] = tuple(d["hidden"])
+        for name in ("hidden", "partial_free_hidden"):
+            if name in d:
+                d[name] = tuple(d[name])
         return cls(**d)
 
     @classmethod
@@ -128,7 +135,7 @@ class Config:
         return dataclasses.replace(self, **changes)
 
 
-ANT = dict(env="ant", num_envs=8, grad_steps=50, steps=10_000_000, eval_every=50, checkpoint_every=10)
+ANT = dict(env="ant", num_envs=8, grad_steps=50, steps=10_000_000, eval_every=10, checkpoint_every=10)
 QUADRUPED = dict(env="quadruped", num_envs=8, grad_steps=200, buffer_size=300_000, skill_dim=4, steps=6_000_000, eval_every=50)
 # The arena is the laptop-sized benchmark: small networks and a higher update ratio learn in minutes.
 ARENA = dict(env="arena", hidden=(256, 256), lr=3e-4, num_envs=8, grad_steps=100, learning_starts=2_000, buffer_size=200_000, steps=80_000, eval_every=10, checkpoint_every=10)

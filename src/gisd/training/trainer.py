@@ -85,7 +85,8 @@ def build_agent(cfg: Config, obs_shape, action_dim: int, symmetry, device: torch
     phi, actor, c1, c2 = build_networks(
         obs_shape=obs_shape, action_dim=action_dim, skill_dim=skill_dim, hidden=tuple(cfg.hidden), algo=cfg.algo,
         policy=cfg.policy, symmetry=symmetry, skill_rep=space.representation if space is not None else None,
-        normalizer_stats=normalizer_stats(cfg, symmetry), gate_prior=cfg.partial_gate_prior)
+        normalizer_stats=normalizer_stats(cfg, symmetry),
+        free_hidden=tuple(cfg.partial_free_hidden), gate_tolerance=cfg.partial_gate_tolerance)
     return SkillAgent(phi, actor, c1, c2, action_dim=action_dim, skill_dim=skill_dim, lr=cfg.lr, discount=cfg.discount,
                       tau=cfg.tau, alpha_init=cfg.alpha_init, target_entropy=-cfg.target_entropy_scale * action_dim,
                       dual_lam_init=cfg.dual_lam_init, dual_slack=cfg.dual_slack, constraint=cfg.constraint, device=device)

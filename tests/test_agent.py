@@ -1,0 +1,147 @@
+"""GISD's statements about the learner: the reward is invariant under the joint action, φ_F is
+equivariant, the actor equivariant and the critics invariant — also after training steps — and PE-SAC's
+gate moves toward the unconstrained model where symmetry breaks and back where it holds."""
+
+import numpy as np
+import pytest
+import torch
+
+from gisd.agents import losses
+from gisd.agents.networks import PartialCritic, orbit_averaged_statistics
+from gisd.envs.ant import ant_symmetry
+from gisd.groups import CyclicGroup, FourierSpace, regular_representation
+from gisd.nn import act, tanh_gaussian_log_prob
+from gisd.training.config import preset
+from gisd.training.trainer import build_agent
+
+torch.set_num_threads(1)
+
+
+def small_agent(policy="equivariant", algo="gisd", hidden=(32, 32), **over):
+    sym = ant_symmetry()
+    cfg = preset("ant-gisd").override(algo=algo, policy=policy, hidden=hidden, partial_free_hidden=(16,), **over)
+    return build_agent(cfg, (29,), 8, sym, torch.device("cpu")), sym
+
+
+def random_batch(n, skill_dim, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return {"obs": torch.randn(n, 29, generator=g), "next_obs": torch.randn(n, 29, generator=g),
+            "action": torch.rand(n, 8, generator=g) * 2 - 1,
+            "skill": torch.nn.functional.normalize(torch.randn(n, skill_dim, generator=g), dim=-1)}
+
+
+def randomise(module, seed=1):
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for p in module.parameters():
+            p.copy_(torch.randn(p.shape, generator=g) * 0.3)
+
+
+def symmetry_errors(agent, sym, batch):
+    """Max over g of |φ(g·s) − ρ(g)φ(s)|, |r(g·s, g·z, g·s′) − r|, |log π(g·a | g·s, g·z) − log π|, |Q(g·…) − Q|."""
+    space = FourierSpace.from_spec(sym.group, "rot1")
+    obs, nxt, a, z = batch["obs"], batch["next_obs"], batch["action"], batch["skill"]
+    errs = {"phi": 0.0, "reward": 0.0, "log_prob": 0.0, "critic": 0.0}
+    with torch.no_grad():
+        r = losses.skill_reward(agent.phi(obs), agent.phi(nxt), z)
+        mean, log_std = agent.actor(obs, z)
+        a_in = a.clamp(-0.99, 0.99)
+        lp = tanh_gaussian_log_prob(mean, log_std, a_in)
+        q = agent.critic1(obs, z, a_in)
+        for g in sym.group:
+            gs, gn = act(sym.obs_rep, g, obs), act(sym.obs_rep, g, nxt)
+            gz, ga = act(space.representation, g, z), act(sym.action_rep, g, a_in)
+            errs["phi"] = max(errs["phi"], float((agent.phi(gs) - act(space.representation, g, agent.phi(obs))).abs().max()))
+            errs["reward"] = max(errs["reward"], float((losses.skill_reward(agent.phi(gs), agent.phi(gn), gz) - r).abs().max()))
+            m2, s2 = agent.actor(gs, gz)
+            errs["log_prob"] = max(errs["log_prob"], float((tanh_gaussian_log_prob(m2, s2, ga) - lp).abs().max()))
+            errs["critic"] = max(errs["critic"], float((agent.critic1(gs, gz, ga) - q).abs().max()))
+    return errs
+
+
+def test_gisd_reward_is_invariant_under_the_joint_action_with_random_networks():
+    agent, sym = small_agent()
+    randomise(agent.phi)
+    errs = symmetry_errors(agent, sym, random_batch(64, 2))
+    assert errs["phi"] < 1e-5 and errs["reward"] < 1e-5
+
+
+def test_metra_reward_is_not_invariant():
+    """The test can fail: METRA's unconstrained φ gives a reward that changes under the group."""
+    agent, sym = small_agent(algo="metra", policy="plain", skill_dim=2)
+    randomise(agent.phi)
+    errs = symmetry_errors(agent, sym, random_batch(64, 2))
+    assert errs["reward"] > 1e-2
+
+
+@pytest.mark.parametrize("policy", ["equivariant", "partial"])
+def test_actor_and_critics_stay_symmetric_after_training_steps(policy):
+    agent, sym = small_agent(policy=policy)
+    for i in range(5):
+        agent.update(random_batch(64, 2, seed=i))
+    errs = symmetry_errors(agent, sym, random_batch(32, 2, seed=99))
+    assert errs["phi"] < 1e-5 and errs["reward"] < 1e-5
+    if policy == "equivariant":
+        assert errs["log_prob"] < 1e-4 and errs["critic"] < 1e-4
+    # target critics track the trained critics and stay invariant too
+    batch = random_batch(16, 2, seed=7)
+    g = sym.group.elements[1]
+    space = FourierSpace.from_spec(sym.group, "rot1")
+    with torch.no_grad():
+        q = agent.target1(batch["obs"], batch["skill"], batch["action"])
+        gq = agent.target1(act(sym.obs_rep, g, batch["obs"]), act(space.representation, g, batch["skill"]),
+                           act(sym.action_rep, g, batch["action"]))
+    tol = 1e-4 if policy == "equivariant" else None
+    if tol is not None:
+        assert float((q - gq).abs().max()) < tol
+
+
+def test_plain_policy_breaks_equivariance():
+    agent, sym = small_agent(policy="plain")
+    randomise(agent.actor)
+    randomise(agent.critic1)
+    errs = symmetry_errors(agent, sym, random_batch(32, 2))
+    assert errs["log_prob"] > 1e-2 and errs["critic"] > 1e-2
+    assert errs["reward"] < 1e-5  # φ_F stays equivariant under GISD whatever the policy
+
+
+def test_partial_gate_moves_both_ways():
+    """Fit PE-SAC's critic to a target that is invariant inside an invariant region and not outside it:
+    from an undecided start, the gate rises where symmetry breaks and falls where it holds."""
+    torch.manual_seed(0)
+    rep = regular_representation(CyclicGroup(4)) * 2  # 8-d inputs
+    critic = PartialCritic(rep, hidden=(32, 32), free_hidden=(64, 64), gate_hidden=(32,))
+    with torch.no_grad():
+        critic.gate_net[-1].bias.fill_(0.0)  # λ ≈ 0.5 everywhere
+    opt = torch.optim.Adam(critic.parameters(), lr=3e-3)
+    x = torch.randn(1024, 8)
+    broken = x.norm(dim=-1) > 2.8  # an invariant region: orbits do not cross its border
+    target = x.abs().mean(-1) + torch.where(broken, 2.0 * x[:, 1], torch.zeros_like(x[:, 1]))
+    for _ in range(800):
+        opt.zero_grad()
+        critic.td_loss(x, target).backward()
+        opt.step()
+    with torch.no_grad():
+        lam = critic.gate(x)
+    assert lam[broken].mean() > 0.6, float(lam[broken].mean())
+    assert lam[~broken].mean() < 0.4, float(lam[~broken].mean())
+
+
+def test_orbit_averaged_statistics_keep_equivariance():
+    sym = ant_symmetry()
+    rng = np.random.default_rng(0)
+    mean, std = rng.normal(size=29), rng.uniform(0.5, 2.0, size=29)
+    m, s = orbit_averaged_statistics(mean, std, sym.obs_rep)
+    x = rng.normal(size=(10, 29))
+    for g in sym.group:
+        np.testing.assert_allclose((sym.obs_rep.apply(g, x) - m) / s, sym.obs_rep.apply(g, (x - m) / s), atol=1e-12)
+    # the raw statistics do not
+    g = sym.group.elements[1]
+    assert np.abs((sym.obs_rep.apply(g, x) - mean) / std - sym.obs_rep.apply(g, (x - mean) / std)).max() > 1e-2
+
+
+def test_skills_are_uniform_on_the_sphere():
+    agent, _ = small_agent()
+    z = agent.sample_skills(4000, np.random.default_rng(0))
+    np.testing.assert_allclose(np.linalg.norm(z, axis=1), 1.0, atol=1e-6)
+    assert np.abs(z.mean(0)).max() < 0.05
