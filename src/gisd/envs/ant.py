@@ -163,6 +163,7 @@ class AntEnv(gym.Env):
     """
 
     metadata = {"render_modes": []}
+    coverage_region = (-30.0, 30.0, -30.0, 30.0)  # GISD's coverage region: as far as downstream goals reach
 
     def __init__(self, symmetry: Symmetry | None = None):
         self.model = load_ant_model()
