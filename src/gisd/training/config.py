@@ -138,7 +138,8 @@ class Config:
 ANT = dict(env="ant", num_envs=8, grad_steps=50, steps=10_000_000, eval_every=10, checkpoint_every=10)
 QUADRUPED = dict(env="quadruped", num_envs=8, grad_steps=200, buffer_size=300_000, skill_dim=4, steps=6_000_000, eval_every=50)
 # The arena is the laptop-sized benchmark: small networks and a higher update ratio learn in minutes.
-ARENA = dict(env="arena", hidden=(256, 256), lr=3e-4, num_envs=8, grad_steps=100, learning_starts=2_000, buffer_size=200_000, steps=80_000, eval_every=10, checkpoint_every=10)
+ARENA = dict(env="arena", hidden=(128, 128), lr=1e-3, num_envs=8, grad_steps=50, learning_starts=1_600, buffer_size=200_000,
+             steps=40_000, eval_every=5, checkpoint_every=10, partial_free_hidden=(64, 64))
 
 PRESETS: dict[str, dict] = {
     "ant-metra": dict(ANT, algo="metra", normalize_obs="preset"),
