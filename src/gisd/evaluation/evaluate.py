@@ -1,0 +1,229 @@
+"""Evaluating a trained run: restore its skill policy, roll out skills, measure coverage, draw φ.
+
+    cfg, agent, epoch = load_run("runs/ant-gisd-seed0")
+    result = evaluate_run("runs/ant-gisd-seed0", skills=48)   # writes runs/ant-gisd-seed0/eval/
+
+Coverage is measured as both papers count it: 48 trajectories (METRA's protocol) with deterministic
+(mean) actions and z uniform on the unit sphere; METRA counts the distinct 1×1 (x, y) cells visited,
+GISD the fraction of the cells of the environment's `coverage_region` ([-30, 30]² for Ant). By default
+the skills and start states are drawn as the trainer's evaluation draws them, so evaluating the final
+checkpoint with `skills = eval_skills` reproduces the last coverage in metrics.csv.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gisd.envs import make
+from gisd.envs.vector import make_vector
+from gisd.errors import UserError
+from gisd.evaluation.coverage import coverage, region_coverage
+from gisd.training import checkpoint as ckpt
+from gisd.training.config import Config
+
+EVAL_DIR = "eval"
+"""Where `evaluate_run` writes inside a run folder (unless told otherwise)."""
+METRA_SKILLS = 48
+"""METRA's evaluation protocol: 48 trajectories."""
+
+
+@dataclass
+class LoadedRun:
+    """A run restored for evaluation: its config, the agent (networks only) and where it came from."""
+
+    cfg: Config
+    agent: "torch.nn.Module"
+    epoch: int
+    env_steps: int
+    checkpoint: Path
+
+
+def spaces_of(env_name: str):
+    """(observation shape, action dimension, symmetry) of a registered environment, from one instance."""
+    from gisd.envs import symmetry_of
+
+    try:
+        env = make(env_name)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    try:
+        return env.observation_space.shape, int(np.prod(env.action_space.shape)), symmetry_of(env)
+    finally:
+        env.close()
+
+
+def check_same_spaces(trained_on: str, env_name: str) -> None:
+    """UserError when an agent trained on `trained_on` cannot act in `env_name` (other observation or action shapes)."""
+    if env_name == trained_on:
+        return
+    (obs_a, act_a, _), (obs_b, act_b, _) = spaces_of(trained_on), spaces_of(env_name)
+    if obs_a != obs_b or act_a != act_b:
+        raise UserError(f"environment mismatch: the run was trained on {trained_on} (observation {obs_a}, {act_a} actions), "
+                        f"which {env_name} does not match (observation {obs_b}, {act_b} actions)")
+
+
+def load_run_state(run_dir, device: str = "cpu") -> LoadedRun:
+    """Validate a run folder and restore its agent from the newest readable checkpoint (networks only, no buffer)."""
+    from gisd.training.trainer import build_agent, resolve_device
+
+    run = Path(run_dir)
+    if not run.exists():
+        raise UserError(f"run folder {run} does not exist")
+    if not run.is_dir():
+        raise UserError(f"{run} is not a folder")
+    if not (run / "config.json").is_file():
+        raise UserError(f"{run} has no config.json: not a run folder")
+    cfg = Config.load(run / "config.json")
+    cfg.validate()
+    paths = ckpt.checkpoint_paths(run)
+    if not paths:
+        raise UserError(f"{run} has no checkpoint (ckpt_<epoch>.pt); it has not finished its first epoch")
+    errors = []
+    for path in paths:  # the newest readable one; a file rotated away or cut by a kill falls back to the previous
+        try:
+            state = ckpt.load_checkpoint(path)
+            break
+        except UserError as exc:
+            errors.append(str(exc))
+    else:
+        raise UserError(f"{run} has no readable checkpoint: " + "; ".join(errors))
+    saved_env = (state.get("config") or {}).get("env", cfg.env)
+    if saved_env != cfg.env:
+        raise UserError(f"environment mismatch: {path} was trained on {saved_env}, but {run / 'config.json'} says {cfg.env}")
+    obs_shape, action_dim, symmetry = spaces_of(cfg.env)
+    agent = build_agent(cfg, obs_shape, action_dim, symmetry, resolve_device(device))
+    try:
+        agent.load_state_dict(state["agent"]["modules"])
+    except (KeyError, TypeError):
+        raise UserError(f"{path} holds no agent state") from None
+    except RuntimeError as exc:
+        first = str(exc).splitlines()[1].strip() if len(str(exc).splitlines()) > 1 else str(exc)
+        raise UserError(f"{path} does not fit the networks of {cfg.algo} on {cfg.env} in its config.json "
+                        f"(environment or network mismatch: {first[:160]})") from None
+    agent.eval()
+    return LoadedRun(cfg, agent, int(state.get("epoch", 0)), int(state.get("env_steps", 0)), path)
+
+
+def load_run(run_dir, device: str = "cpu"):
+    """(cfg, agent, checkpoint_epoch) of a run folder; UserError naming what is missing or unreadable."""
+    loaded = load_run_state(run_dir, device)
+    return loaded.cfg, loaded.agent, loaded.epoch
+
+
+def evaluation_seeds(cfg: Config, seed: int | None = None) -> tuple[int, int]:
+    """(skill seed, start-state seed): the trainer's evaluation seeds, for the run's seed or another."""
+    s = cfg.seed if seed is None else seed
+    return 10_000 + s, 20_000 + s
+
+
+def rollout_skills(agent, env_name: str, z: np.ndarray, seed: int, deterministic: bool = True) -> dict[str, np.ndarray]:
+    """One episode per skill, side by side: xy (n, T+1, 2) and φ(s_t) (n, T+1, D)."""
+    env = make_vector(env_name, len(z), seed=seed)
+    try:
+        obs, info = env.reset(seed=seed)
+        if "xy" not in info:
+            raise UserError(f"{env_name} reports no (x, y) position (info['xy']): coverage is undefined there")
+        xy, phi = [info["xy"]], [agent.encode(obs)]
+        for _ in range(env.max_episode_steps):
+            obs, info = env.step(agent.act(obs, z, deterministic=deterministic))
+            xy.append(info["xy"])
+            phi.append(agent.encode(obs))
+    finally:
+        env.close()
+    return {"xy": np.stack(xy, axis=1), "phi": np.stack(phi, axis=1)}
+
+
+def coverage_metrics(xy: np.ndarray, region=None) -> dict:
+    """METRA's count of visited 1×1 cells and GISD's fraction of the region's cells (None without a region)."""
+    return {"coverage": coverage(xy), "coverage_frac": region_coverage(xy, region) if region is not None else None}
+
+
+def coverage_region(env_name: str):
+    env = make(env_name)
+    try:
+        region = getattr(env.unwrapped, "coverage_region", None)
+    finally:
+        env.close()
+    return None if region is None else tuple(float(v) for v in region)
+
+
+def evaluate_run(run_dir, *, skills: int = METRA_SKILLS, seed: int | None = None, env_name: str | None = None,
+                 video: bool = False, orbit: bool = False, horizon: int | None = None, orbit_skills: int = 8,
+                 out_dir=None, device: str = "cpu") -> dict:
+    """Evaluate the newest checkpoint of a run and write figures and eval.json into `out_dir` (default RUN/eval).
+
+    :param skills: trajectories (METRA: 48), one skill each, z uniform on the sphere, deterministic actions.
+    :param seed: evaluation seed (default: the run's, as the trainer evaluates).
+    :param env_name: evaluate in another environment with the same spaces (default: the run's).
+    :param video: also write video.gif, the skills' (x, y) trajectories drawn step by step.
+    :param orbit: also measure skill orbit consistency (orbit.json, orbit.png); see `gisd.evaluation.orbit`.
+    :returns: what eval.json holds.
+    """
+    from gisd.evaluation import plots
+
+    if skills < 1:
+        raise UserError(f"--skills must be >= 1, got {skills}")
+    loaded = load_run_state(run_dir, device)
+    cfg, agent = loaded.cfg, loaded.agent
+    env_name = env_name or cfg.env
+    check_same_spaces(cfg.env, env_name)
+    out = Path(out_dir) if out_dir is not None else Path(run_dir) / EVAL_DIR
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot write to {out}: {exc.strerror or exc}") from None
+
+    skill_seed, env_seed = evaluation_seeds(cfg, seed)
+    z = agent.sample_skills(skills, np.random.default_rng(skill_seed))
+    traj = rollout_skills(agent, env_name, z, seed=env_seed)
+    region = coverage_region(env_name)
+    what = f"{method_name(cfg)} on {env_name}, {loaded.env_steps:,} env steps"
+    result = {
+        "run": str(run_dir), "checkpoint": loaded.checkpoint.name, "epoch": loaded.epoch, "env_steps": loaded.env_steps,
+        "env": env_name, "algo": cfg.algo, "policy": cfg.policy if cfg.algo == "gisd" else None,
+        "skills": skills, "skill_dim": agent.skill_dim, "seed": {"skills": skill_seed, "start": env_seed},
+        "deterministic": True, "episode_steps": traj["xy"].shape[1] - 1,
+        **coverage_metrics(traj["xy"], region), "coverage_region": list(region) if region is not None else None,
+        "files": {"skills": "skills.png", "phi": "phi.png"},
+    }
+    plots.plot_skills(traj["xy"], z, out / "skills.png", title=f"{what}: {result['coverage']} cells", region=region)
+    plots.plot_phi(traj["phi"], z, out / "phi.png", title=f"φ(s_t) of {skills} skills, {what}")
+    if video:
+        plots.write_trajectory_video(traj["xy"], z, out / "video.gif", title=what, region=region)
+        result["files"]["video"] = "video.gif"
+    if orbit:
+        from gisd.evaluation.orbit import UndefinedOrbitError, orbit_consistency
+
+        try:
+            o = orbit_consistency(agent, cfg, env_name, skills=orbit_skills, horizon=horizon, seed=env_seed)
+        except UndefinedOrbitError as exc:
+            o = {"defined": False, "reason": str(exc), "env": env_name, "algo": cfg.algo}
+        else:
+            plots.plot_orbit_errors({method_name(cfg): o}, out / "orbit.png", title=f"skill orbit consistency, {what}")
+            result["files"]["orbit_plot"] = "orbit.png"
+        ckpt.atomic_write_text(out / "orbit.json", json.dumps(o, indent=1) + "\n")
+        result["files"]["orbit"] = "orbit.json"
+        result["orbit"] = orbit_summary(o)
+    ckpt.atomic_write_text(out / "eval.json", json.dumps(result, indent=1) + "\n")
+    result["files"]["eval"] = "eval.json"
+    result["out"] = str(out)
+    return result
+
+
+def orbit_summary(o: dict) -> dict:
+    """The scalars of an orbit_consistency result (its curves left out)."""
+    if not o.get("defined", True):
+        return {"defined": False, "reason": o.get("reason")}
+    keys = ("defined", "group", "skills", "horizon", "chaos_horizon", "summary_step", "orbit_error", "orbit_error_max",
+            "orbit_error_xy", "skill_representation")
+    return {k: o[k] for k in keys if k in o}
+
+
+def method_name(cfg: Config) -> str:
+    """`metra`, or `gisd-<policy>` (equivariant, partial or plain SAC)."""
+    return cfg.algo if cfg.algo != "gisd" else f"gisd-{cfg.policy}"
