@@ -205,6 +205,10 @@ def test_report_tables_steps_to_levels_and_downstream_returns(tmp_path, capsys):
     down = tmp_path / "g0" / "downstream-multigoal"
     down.mkdir()
     (down / "metrics.csv").write_text("env_steps,return\n1000,0.5\n2000,1.5\n")
+    elsewhere = tmp_path / "high" / "downstream-multigoal"  # outside the run folder, naming it in its config
+    elsewhere.mkdir(parents=True)
+    (elsewhere / "config.json").write_text(json.dumps({"run": str(tmp_path / "sweep" / "m0"), "task": "ant-multigoal"}))
+    (elsewhere / "metrics.csv").write_text("epoch,env_steps,return\n1,1000,4.0\n")
     assert main(["report", str(tmp_path), "--levels", "20,35"]) == 0
     md = (tmp_path / "report.md").read_text()
     row = next(line for line in md.splitlines() if line.startswith("| arena gisd-equivariant"))
@@ -214,6 +218,7 @@ def test_report_tables_steps_to_levels_and_downstream_returns(tmp_path, capsys):
     assert cells[6] == "3,200 (1/2 seeds)"  # 35 cells: only seed 1, at 3,200
     assert cells[7] == "1.5 (1/2 seeds)"  # downstream return of g0
     assert "downstream return (downstream-multigoal)" in md
+    assert next(line for line in md.splitlines() if line.startswith("| arena metra")).split("|")[8].strip() == "4"
     assert (tmp_path / "report" / "coverage_arena.png").is_file()
     with open(tmp_path / "report" / "coverage_arena.csv") as f:
         assert len(list(csv.DictReader(f))) == 6
