@@ -6,22 +6,22 @@ GISD: φ_F equivariant into the Fourier space of the frequency mask, and an acto
 `partial` (PE-SAC, below) or `plain`.
 
 Partially equivariant SAC (PE-SAC). Symmetry can break locally (contacts, joint limits, a wall that is
-not symmetric). A gate λ(x) ∈ [0, 1], read as the probability that symmetry is broken at the input x,
-mixes an equivariant model and an unconstrained one pointwise:
-    Q(s, z, a) = (1 - λ) Q_inv(s, z, a) + λ Q_free(s, z, a),      μ(s, z) = (1 - λ_π) μ_eq + λ_π μ_free.
+not symmetric). A gate λ(s, z, a) ∈ [0, 1], read as the probability that symmetry is broken there, mixes
+an invariant critic and an unconstrained one pointwise, and the actor follows the same gate:
+    Q = (1 - λ) Q_inv + λ Q_free,      μ(s, z) = (1 - λ_π) μ_eq + λ_π μ_free,  λ_π(s, z) = λ(s, z, tanh μ_eq(s, z)).
 Both critics are trained everywhere on the Bellman target of the mixed target critics, and the free actor
 on its own SAC loss beside the mixture's, so the unconstrained model is ready wherever the gate turns to it.
-The gate learns where the symmetry breaks from the unconstrained model itself: where the data are
+The gate learns where the symmetry breaks from the unconstrained critic itself: where the data are
 symmetric, a well-fitted Q_free agrees with its own group average Q̄_free(x) = (1/|G|) Σ_g Q_free(g·x);
 where they are not, it cannot. The gate is regressed (cross-entropy) onto
-    λ*(x) = d(x)² / (d(x)² + σ²),   d(x) = Q_free(x) − Q̄_free(x),
-with the tolerance σ² = κ · Var(y) a fraction κ of the spread of the Bellman targets in the batch (a fitted
-network never matches its group average exactly off the training points, so the scale must not shrink
-as the free critic overfits). λ rises where the discrepancy stands out and falls back where it does not.
-The actor's gate uses the same rule on μ_free and its group average ρ_A(g)⁻¹ μ_free(g·x), with σ² = κ·Var(μ_free). The gates themselves are
-unconstrained networks (where symmetry breaks is itself not symmetric), they start near 0 (equivariant),
-and the mixtures use them without gradient. The unconstrained components are narrower than the
-equivariant ones by default (`partial_free_hidden`), which keeps PE-SAC's cost close to Equivariant SAC's.
+    λ*(x) = d(x)² / (d(x)² + σ²),   d(x) = Q_free(x) − Q̄_free(x),   σ² = κ · Var(y) + E_free,
+with κ·Var(y) a fraction of the spread of the batch's Bellman targets (a network never matches its group
+average exactly off its training points) and E_free the free critic's own mean squared Bellman error: a
+discrepancy counts only once the free critic fits, so an untrained free model never pulls the policy away
+from the equivariant one. λ rises where the discrepancy stands out and falls back where it does not. The
+gate is an unconstrained network (where symmetry breaks is itself not symmetric), starts near 0, and the
+mixtures use it without gradient. The unconstrained components are narrower than the equivariant ones by
+default (`partial_free_hidden`), which keeps PE-SAC's cost close to Equivariant SAC's.
 """
 
 from __future__ import annotations
@@ -83,7 +83,9 @@ def make_trunk(obs_shape: tuple[int, ...], obs_rep: Representation | None, group
     if len(obs_shape) == 1:
         return Trunk(normalizer, obs_shape[0], obs_rep if equivariant else None)
     if equivariant:
-        cnn = FlipEquivariantCNN(in_channels=obs_shape[0], image_size=obs_shape[-1], group=group)
+        cnn = FlipEquivariantCNN(in_channels=obs_shape[0], image_size=obs_shape[-1])
+        if group != cnn.group:
+            raise ValueError(f"equivariant pixel encoders exist for the image flip (D1); the environment's group is {group.name}")
         return Trunk(cnn, cnn.out_rep.size, cnn.out_rep)
     cnn = PixelEncoder(in_channels=obs_shape[0], image_size=obs_shape[-1])
     return Trunk(cnn, cnn.out_dim, None)
@@ -116,11 +118,8 @@ class PlainActor(nn.Module):
         return mean, log_std.clamp(-5.0, 2.0)
 
     def extra_policies(self, x):
-        """Further policies trained on the SAC actor loss beside the acting one (PE-SAC's components)."""
+        """Further policies trained on the SAC actor loss beside the acting one (PE-SAC's free actor)."""
         return []
-
-    def aux_loss(self, x):
-        return x.new_zeros(())
 
 
 class EquivariantActor(PlainActor):
@@ -159,36 +158,32 @@ def gate_target(discrepancy_sq: torch.Tensor, noise: torch.Tensor | float) -> to
 
 
 class PartialActor(PlainActor):
-    """PE-SAC actor: μ = (1 - λ_π) μ_eq + λ_π μ_free, the same mix for the log-std (see the module docstring)."""
+    """PE-SAC actor: μ = (1 - λ_π) μ_eq + λ_π μ_free, the same mix for the log-std, with λ_π read off the
+    critic's gate at the equivariant actor's action (see the module docstring)."""
 
-    def __init__(self, in_rep: Representation, action_rep: Representation, hidden, free_hidden=(256, 256),
-                 gate_hidden=(256,), tolerance: float = 0.1):
+    def __init__(self, in_rep: Representation, action_rep: Representation, hidden, free_hidden=(256, 256)):
         nn.Module.__init__(self)
         self.equivariant = EquivariantActor(in_rep, action_rep, hidden)
         self.free = PlainActor(in_rep.size, action_rep.size, free_hidden)
-        self.gate_net = mlp(in_rep.size, 1, gate_hidden)
-        nn.init.constant_(self.gate_net[-1].bias, -3.0)  # start (nearly) equivariant
-        self.average = GroupAverage(in_rep, action_rep)
-        self.tolerance = tolerance
+        self._critic_gate = None  # set by `follow`; kept out of this module's parameters
 
-    def gate(self, x):
-        return torch.sigmoid(self.gate_net(x))
+    def follow(self, critic_gate) -> None:
+        """Use critic_gate(x, a) -> λ (the PE-SAC critic's gate) as this actor's gate."""
+        self._critic_gate = [critic_gate]
+
+    def gate(self, x, mean_eq):
+        if self._critic_gate is None:
+            raise RuntimeError("PartialActor needs the critic's gate: call follow(critic_gate) first")
+        return self._critic_gate[0](x, torch.tanh(mean_eq)).unsqueeze(-1).detach()
 
     def forward(self, x):
-        lam = self.gate(x).detach()
         m_eq, s_eq = self.equivariant(x)
         m_free, s_free = self.free(x)
+        lam = self.gate(x, m_eq)
         return (1 - lam) * m_eq + lam * m_free, (1 - lam) * s_eq + lam * s_free
 
     def extra_policies(self, x):
         return [self.free(x)]
-
-    def aux_loss(self, x):
-        with torch.no_grad():
-            mean = self.free(x)[0]
-            d2 = ((mean - self.average(lambda v: self.free(v)[0], x)) ** 2).mean(-1, keepdim=True)
-            target = gate_target(d2, self.tolerance * mean.var(0).mean())
-        return nn.functional.binary_cross_entropy(self.gate(x), target)
 
 
 # ------------------------------------------------------------------ critics
@@ -236,7 +231,7 @@ class PartialCritic(nn.Module):
         free_err = ((q_free - target) ** 2).mean()
         with torch.no_grad():
             d2 = (q_free - self.average(self.free, x).squeeze(-1)) ** 2
-            lam_target = gate_target(d2, self.tolerance * target.var())
+            lam_target = gate_target(d2, self.tolerance * target.var() + free_err)
         gate_loss = nn.functional.binary_cross_entropy(self.gate(x), lam_target)
         return self.invariant.td_loss(x, target) + 0.5 * free_err + gate_loss
 
@@ -256,9 +251,6 @@ class SkillActor(nn.Module):
 
     def extra_policies(self, obs, z):
         return self.head.extra_policies(self.inputs(obs, z))
-
-    def aux_loss(self, obs, z):
-        return self.head.aux_loss(self.inputs(obs, z))
 
 
 class SkillCritic(nn.Module):
@@ -298,7 +290,7 @@ def build_networks(*, obs_shape, action_dim: int, skill_dim: int, hidden, algo: 
             return SkillActor(trunk, PlainActor(trunk.out_dim + skill_dim, action_dim, hidden))
         in_rep = direct_sum([trunk.out_rep, skill_rep])
         cls = EquivariantActor if policy == "equivariant" else PartialActor
-        kwargs = {} if policy == "equivariant" else {"free_hidden": free_hidden, "tolerance": gate_tolerance}
+        kwargs = {} if policy == "equivariant" else {"free_hidden": free_hidden}
         return SkillActor(trunk, cls(in_rep, symmetry.action_rep, hidden, **kwargs))
 
     def critic():
@@ -310,4 +302,9 @@ def build_networks(*, obs_shape, action_dim: int, skill_dim: int, hidden, algo: 
             return SkillCritic(trunk, InvariantCritic(in_rep, hidden))
         return SkillCritic(trunk, PartialCritic(in_rep, hidden, free_hidden=free_hidden, tolerance=gate_tolerance))
 
-    return phi, actor(), critic(), critic()
+    pi, q1, q2 = actor(), critic(), critic()
+    if policy == "partial" and gisd:
+        if len(obs_shape) != 1:
+            raise ValueError("PE-SAC (policy 'partial') needs vector observations: its actor reads the critic's gate")
+        pi.head.follow(lambda x, a: q1.head.gate(torch.cat([x, a], dim=-1)))
+    return phi, pi, q1, q2

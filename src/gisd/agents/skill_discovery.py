@@ -111,7 +111,6 @@ class SkillAgent(torch.nn.Module):
         for m, s in self.actor.extra_policies(obs, z):  # PE-SAC trains each component on its own loss
             a_k, lp_k = tanh_gaussian_sample(m, s)
             actor_loss = actor_loss + losses.actor_loss(self.min_q(obs, z, a_k), lp_k, alpha)
-        actor_loss = actor_loss + self.actor.aux_loss(obs, z)
         self._step("actor", actor_loss)
 
         # 5. α
