@@ -190,6 +190,16 @@ def test_a_floor_coloured_by_x_and_y_breaks_the_mirror(pixel_env):
     assert xy_mean > 1.0 and xy_mean > 10 * radial_mean
 
 
+def test_the_checker_flags_a_floor_coloured_by_x_and_y_by_its_mean_pixel_error():
+    env = QuadrupedEnv(floor="xy")
+    try:
+        report = check_symmetry(env, samples=4, reset_samples=0, tol=1e-11)
+    finally:
+        env.close()
+    assert not report.ok
+    assert any(e.check == "observation" and e.mean > e.mean_tol for e in report.failures)
+
+
 def test_the_observation_stacks_three_frames_oldest_first(pixel_env):
     obs, info = pixel_env.reset(seed=1)
     assert obs.shape == (9, 64, 64) and obs.dtype == np.uint8

@@ -53,16 +53,17 @@ class GroupError:
     mean: float
     worst_index: int
     tol: float
+    mean_tol: float | None = None
 
     @property
     def ok(self) -> bool:
-        return bool(self.max <= self.tol)
+        return bool(self.max <= self.tol and (self.mean_tol is None or self.mean <= self.mean_tol))
 
     def describe(self) -> str:
-        return (
-            f"{self.check}: element {self.element}, {self.group!r} (indices {_index_list(self.indices)}): "
-            f"max {self.max:.3g} > tol {self.tol:.3g}, worst at index {self.worst_index}"
-        )
+        where = f"{self.check}: element {self.element}, {self.group!r} (indices {_index_list(self.indices)}): "
+        if self.max > self.tol:
+            return where + f"max {self.max:.3g} > tol {self.tol:.3g}, worst at index {self.worst_index}"
+        return where + f"mean {self.mean:.3g} > mean tol {self.mean_tol:.3g}"
 
 
 @dataclass
@@ -210,21 +211,21 @@ def _check(env, samples, seed, tol, obs_tol, reset_samples, alpha) -> SymmetryRe
     flat_obs, obs_layout = _flatten(obs)
     obs_groups = group_indices(sym.obs_groups, flat_obs.size) or _layout_groups(obs_layout) or _default_groups("obs", flat_obs.size)
     layout = {
-        "step state": (state_groups, tol),
-        "step observation": (obs_groups, obs_tol),
-        "step reward": ({"reward": np.array([0]), "terminated": np.array([1])}, tol),
-        "observation": (obs_groups, obs_tol),
+        "step state": (state_groups, tol, None),
+        "step observation": (obs_groups, obs_tol, sym.obs_mean_tol),
+        "step reward": ({"reward": np.array([0]), "terminated": np.array([1])}, tol, None),
+        "observation": (obs_groups, obs_tol, sym.obs_mean_tol),
     }
-    for check, (groups, check_tol) in layout.items():
+    for check, (groups, check_tol, mean_tol) in layout.items():
         for name in names:
-            report.errors += _sample_errors(check, name, np.stack(diffs[check][name]), groups, check_tol)
+            report.errors += _sample_errors(check, name, np.stack(diffs[check][name]), groups, check_tol, mean_tol)
 
     if reset_samples:
         report.errors += _reset_errors(sim, elements, reset_samples, alpha, state_groups)
     return report
 
 
-def _sample_errors(check, element, diffs: np.ndarray, groups: dict, tol: float) -> list[GroupError]:
+def _sample_errors(check, element, diffs: np.ndarray, groups: dict, tol: float, mean_tol: float | None = None) -> list[GroupError]:
     """Per group: the largest error in the group for each sample, then its max and median over samples."""
     diffs = np.where(np.isnan(diffs), np.inf, diffs)  # a NaN on either side is an infinite error
     out = []
@@ -235,7 +236,7 @@ def _sample_errors(check, element, diffs: np.ndarray, groups: dict, tol: float) 
         out.append(
             GroupError(
                 check, element, group, tuple(int(i) for i in idx),
-                float(per_sample.max()), float(np.median(per_sample)), float(block.mean()), worst, tol,
+                float(per_sample.max()), float(np.median(per_sample)), float(block.mean()), worst, tol, mean_tol,
             )
         )
     return out

@@ -103,6 +103,7 @@ CAMERA_XYAXES = "0 -1 0 .643 0 .766"
 # One of a pixel's four samples may fall on the other side of an edge in the mirror image: at most a
 # quarter of the full contrast. The symmetry checker's observation tolerance for the pixel envs.
 PIXEL_TOL = 64.0
+PIXEL_MEAN_TOL = 1.0  # mean error per pixel (of 255): ~0.08 measured; an (x, y) floor gives 2-3, unrelabelled legs 4+
 
 GOAL_RANGE = 7.5
 GOAL_RADIUS = 1.5
@@ -519,7 +520,7 @@ class QuadrupedEnv(_QuadrupedBase):
         action, state = self._representations()
         return Symmetry(
             C2, action_rep=action, state_rep=state, obs_transform=flip_pixels, skill_irreps=SKILL_IRREPS,
-            xy_rep=xy_representation(), state_groups=quadruped_state_groups(self.model), obs_tol=PIXEL_TOL,
+            xy_rep=xy_representation(), state_groups=quadruped_state_groups(self.model), obs_tol=PIXEL_TOL, obs_mean_tol=PIXEL_MEAN_TOL,
         )
 
     def _pixels(self, fill: bool) -> np.ndarray:
@@ -561,7 +562,7 @@ class QuadrupedGoalEnv(QuadrupedEnv):
         groups = quadruped_state_groups(self.model) | {"goal": [self._physics_size(), self._physics_size() + 1]}
         return Symmetry(
             C2, action_rep=action, state_rep=state, obs_transform=self._act_on_obs, skill_irreps=SKILL_IRREPS,
-            xy_rep=xy_representation(), state_groups=groups, obs_tol=PIXEL_TOL,
+            xy_rep=xy_representation(), state_groups=groups, obs_tol=PIXEL_TOL, obs_mean_tol=PIXEL_MEAN_TOL,
         )
 
     @staticmethod

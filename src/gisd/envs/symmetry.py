@@ -46,6 +46,8 @@ class Symmetry:
     :param state_groups: the same for the state vector from `get_state()`.
     :param obs_tol: the largest observation error the checker accepts, when observations cannot match to
         machine precision (rendered pixels); None uses the checker's tolerance.
+    :param obs_mean_tol: the largest mean observation error per index group the checker accepts (None: not
+        checked); rendered images differ in a few edge pixels, so their mean error is the sharper test.
     """
 
     group: PlanarGroup
@@ -59,6 +61,7 @@ class Symmetry:
     obs_groups: dict[str, Sequence[int] | slice] | None = None
     state_groups: dict[str, Sequence[int] | slice] | None = None
     obs_tol: float | None = None
+    obs_mean_tol: float | None = None
 
     def __post_init__(self):
         for name in ("action_rep", "state_rep", "obs_rep", "xy_rep"):
