@@ -1,0 +1,87 @@
+"""`gisd downstream`: train a high-level policy over a skill run's frozen skills on a goal-reaching task."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from gisd.commands.train import _positive_int, parse_override
+from gisd.errors import UserError
+
+QUADRANT_CHOICES = {"all": 0, "one": 1, "1": 1, "2": 2, "3": 3, "4": 4}
+
+
+def register(sub) -> None:
+    from gisd.downstream.hierarchical import TASKS
+
+    p = sub.add_parser("downstream", help="train a high-level SAC that picks a skill every K steps (METRA's downstream protocol)",
+                       description="Train a high-level policy π^h(z | s, goal) over the frozen skill policy of RUN; "
+                                   "equivariant over GISD skills, plain SAC over METRA's. Writes config.json, metrics.csv, "
+                                   "tb/, highlevel.pt and transfer.json (per-quadrant returns) into --out.")
+    p.add_argument("run", type=Path, metavar="RUN", help="a skill run folder made by `gisd train`")
+    p.add_argument("--task", required=True, choices=list(TASKS),
+                   help="ant-multigoal (needs ant skills) or quadruped-goal (needs quadruped skills)")
+    p.add_argument("--out", type=Path, required=True, help="folder for the downstream run")
+    p.add_argument("--steps", type=_positive_int, help="low-level environment steps of training (default 100,000)")
+    p.add_argument("--k", type=_positive_int, help="low-level steps per high-level step (default 25)")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--goal-quadrant", "--quadrants", dest="goal_quadrant", choices=list(QUADRANT_CHOICES),
+                   help="train on goals in one quadrant around the start (1: x > 0, y > 0; 'one' = 1) or everywhere "
+                        "('all', the default); transfer.json evaluates every quadrant either way")
+    p.add_argument("--high-level", dest="high_level", choices=["auto", "equivariant", "plain"],
+                   help="auto (default): equivariant over equivariant GISD skills, plain SAC otherwise")
+    p.add_argument("--device", help="auto (default), cpu, cuda, cuda:N")
+    p.add_argument("--fourier-figure", action="store_true", help="also draw fourier_skills.png (GISD skills only)")
+    p.add_argument("--set", dest="overrides", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="override any downstream config field (e.g. hidden=512,512 lr=1e-4 num_envs=4)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(handler=run)
+
+
+def resolve_config(args):
+    from gisd.downstream.hierarchical import DownstreamConfig
+
+    cfg = DownstreamConfig(run=str(args.run.resolve()), task=args.task)
+    changes = {k: getattr(args, k) for k in ("steps", "k", "seed", "device", "high_level") if getattr(args, k) is not None}
+    if args.goal_quadrant is not None:
+        changes["goal_quadrant"] = QUADRANT_CHOICES[args.goal_quadrant]
+    for item in args.overrides:
+        key, value = parse_override(cfg, item)
+        changes[key] = value
+    changes["progress"] = not args.no_progress and sys.stderr.isatty()
+    import dataclasses
+
+    cfg = dataclasses.replace(cfg, **changes)
+    cfg.validate()
+    return cfg
+
+
+def run(args) -> int:
+    from gisd.downstream.hierarchical import Downstream
+
+    import torch
+
+    cfg = resolve_config(args)
+    torch.set_num_threads(cfg.torch_threads)
+    ds = Downstream(cfg, args.out)
+    try:
+        if args.fourier_figure and ds.skills.space is None:
+            raise UserError(f"--fourier-figure needs GISD skills; {args.run} is a {ds.skills.config.algo} run")
+        print(f"downstream folder: {args.out}  ({cfg.task} over {ds.skills.config.algo} skills of {args.run}, epoch "
+              f"{ds.skills.epoch}; {'equivariant' if ds.equivariant else 'plain'} high-level SAC, K = {cfg.k}, goals "
+              f"{'everywhere' if not cfg.goal_quadrant else f'in quadrant {cfg.goal_quadrant}'}, {cfg.steps:,} steps, "
+              f"device {ds.device})", flush=True)
+        last = ds.train()
+        print(f"done: {ds.env_steps:,} env steps, return {last['return']:.1f} (last epoch), "
+              f"deterministic {last.get('eval_return', float('nan')):.1f}; metrics {args.out / 'metrics.csv'}", flush=True)
+        result = ds.transfer()
+        per = ", ".join(f"{q}: {v['return']:.1f} ± {v['stderr']:.1f}" for q, v in result["quadrants"].items())
+        print(f"transfer (trained on {result['trained_on']}; mean return ± s.e. over {result['episodes']} episodes): {per}"
+              f"; {args.out / 'transfer.json'}", flush=True)
+        if args.fourier_figure:
+            from gisd.downstream.figures import fourier_skill_figure
+
+            print(f"Fourier-skill figure: {fourier_skill_figure(ds)}", flush=True)
+    finally:
+        ds.close()
+    return 0

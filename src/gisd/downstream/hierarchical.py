@@ -1,0 +1,843 @@
+"""Hierarchical control over frozen skills: a high-level SAC π^h(z | s, goal) picks a skill every K steps.
+
+The skill policy π^l(a | s, z) of a finished skill run acts deterministically and is never updated; it
+sees the skill environment's observation (the Ant's 29 numbers, the Quadruped's pixels), the high level
+the whole task observation, goal included. The high-level action is a tanh-Gaussian sample a ∈ (-1, 1)^D,
+passed to the skill policy as the unit skill z = a / ‖a‖ (METRA's skills lie on the unit sphere). Each
+high-level step runs K low-level steps and is one transition of the fixed-interval semi-MDP
+
+    (s_t, a_t, R_t = Σ_{i<K} r_{t+i}, s_{t+K}),   discounted by γ per high-level step.
+
+Theorem 2 of the paper: when the dynamics are G-invariant and the skill policy is equivariant,
+π^l(g·a | g·s, g·z) = π^l(a | s, z), the K-step kernel is invariant, P_K(g·s' | g·s, g·z) = P_K(s' | s, z),
+and with an invariant reward (a goal reached is a goal reached, turned or not) so is the semi-MDP. For
+GISD skills, whose z transforms by the Fourier space's representation ρ_Z, the high level is therefore an
+Equivariant SAC: actor equivariant from the task observation's representation to ρ_Z, twin critics
+invariant. Normalising a to unit length commutes with the orthogonal ρ_Z(g), so the skill it picks is
+equivariant too. A policy trained on goals in one quadrant acts on the turned quadrant by z → g·z, with
+no data from there (`evaluate_transfer`). METRA's skills carry no representation: plain SAC.
+
+One epoch collects `num_envs` task episodes side by side (one batched high-level call every K steps, one
+batched skill-policy call every step), then takes `grad_steps` SAC updates (METRA: 8 episodes, 50 updates).
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import dataclasses
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import nn
+
+from gisd.agents import losses
+from gisd.agents.networks import EquivariantActor, InvariantCritic, PlainActor, PlainCritic
+from gisd.envs import make, symmetry_of
+from gisd.envs.ant import OBS_DIM as ANT_OBS_DIM
+from gisd.envs.symmetry import Symmetry
+from gisd.errors import UserError
+from gisd.groups import FourierSpace, Representation, direct_sum
+from gisd.nn import FlipEquivariantCNN, PixelEncoder, tanh_gaussian_sample
+from gisd.training import checkpoint as ckpt
+from gisd.training.config import Config
+
+# ---------------------------------------------------------------------------------------- tasks
+# The signs of (x, y) in each quadrant, counter-clockwise from (+, +): a quarter turn maps quadrant q to q + 1.
+QUADRANT_SIGNS = {1: (1.0, 1.0), 2: (-1.0, 1.0), 3: (-1.0, -1.0), 4: (1.0, -1.0)}
+
+
+def quadrant_of(signs) -> int:
+    return next(q for q, s in QUADRANT_SIGNS.items() if tuple(np.sign(signs)) == s)
+
+
+class Task:
+    """A downstream task: which skills it runs on, what the skill policy sees, where its goals live.
+
+    :ivar name: the task environment's short name.
+    :ivar skill_env: the environment the skill run must have been trained on.
+    """
+
+    name: str
+    skill_env: str
+
+    def skill_obs(self, obs):
+        """The skill policy's view of a (batch of) task observation(s)."""
+        raise NotImplementedError
+
+    def goals(self, env) -> np.ndarray:
+        """The episode's goals (n, 2), in the order they become current."""
+        raise NotImplementedError
+
+    def set_goals(self, env, goals: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def goal_origin(self, env) -> np.ndarray:
+        """The point the first goal is drawn around."""
+        raise NotImplementedError
+
+    def current_goal(self, env) -> np.ndarray:
+        raise NotImplementedError
+
+    def with_goal(self, obs, goal: np.ndarray):
+        """The observation with its goal entries replaced by `goal`."""
+        raise NotImplementedError
+
+
+class AntMultiGoalTask(Task):
+    """AntMultiGoals: the skill policy sees the Ant's 29 numbers, the high level also the current goal."""
+
+    name, skill_env = "ant-multigoal", "ant"
+
+    def skill_obs(self, obs):
+        return obs[..., :ANT_OBS_DIM]
+
+    def goals(self, env):
+        return env.goals.copy()
+
+    def set_goals(self, env, goals):
+        env.goals = np.asarray(goals, dtype=np.float64).copy()
+
+    def goal_origin(self, env):
+        return env.xy  # at reset: the start, around which the first goal is drawn
+
+    def current_goal(self, env):
+        return env.goal.copy()
+
+    def with_goal(self, obs, goal):
+        out = np.array(obs, copy=True)
+        out[..., ANT_OBS_DIM:] = goal
+        return out
+
+
+class QuadrupedGoalTask(Task):
+    """QuadrupedGoal: the skill policy sees the pixel stack, the high level the pixels and the goal."""
+
+    name, skill_env = "quadruped-goal", "quadruped"
+
+    def skill_obs(self, obs):
+        return obs["pixels"]
+
+    def goals(self, env):
+        return env.goal[None].copy()
+
+    def set_goals(self, env, goals):
+        env.goal = np.asarray(goals, dtype=np.float64)[0].copy()
+
+    def goal_origin(self, env):
+        return np.zeros(2)  # the goal is uniform in [-7.5, 7.5]² around the origin, where every episode starts
+
+    def current_goal(self, env):
+        return env.goal.copy()
+
+    def with_goal(self, obs, goal):
+        return {**obs, "goal": np.asarray(goal, dtype=np.float64).copy()}
+
+
+TASKS: dict[str, Task] = {t.name: t for t in (AntMultiGoalTask(), QuadrupedGoalTask())}
+
+
+def task_named(name: str) -> Task:
+    if name not in TASKS:
+        raise UserError(f"unknown downstream task {name!r}; valid: {', '.join(TASKS)}")
+    return TASKS[name]
+
+
+class GoalQuadrant(gym.Wrapper):
+    """Goals restricted to one quadrant: every goal's offset from the previous one (from the start, for the
+    first) gets the signs of `quadrant`. Each coordinate of the task's offsets is uniform on a symmetric
+    interval, so |offset| with those signs is uniform on the quadrant's square, and a quarter turn (a
+    mirror, for C2) maps the task of one quadrant onto the task of another. `quadrant=None` leaves the task as it is.
+    """
+
+    def __init__(self, env: gym.Env, task: Task, quadrant: int | None = None):
+        super().__init__(env)
+        self.task = task
+        self.quadrant = quadrant
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        if self.quadrant is None:
+            return obs, info
+        u, task = self.env.unwrapped, self.task
+        origin = task.goal_origin(u)
+        offsets = np.diff(np.vstack([origin, task.goals(u)]), axis=0)
+        task.set_goals(u, origin + np.cumsum(np.abs(offsets) * QUADRANT_SIGNS[self.quadrant], axis=0))
+        goal = task.current_goal(u)
+        info["goal"] = goal
+        return task.with_goal(obs, goal), info
+
+
+def stack_obs(items: list):
+    """A batch from a list of observations (arrays, or dicts of arrays)."""
+    if isinstance(items[0], dict):
+        return {k: np.stack([o[k] for o in items]) for k in items[0]}
+    return np.stack(items)
+
+
+def take_obs(obs, index):
+    if isinstance(obs, dict):
+        return {k: v[index] for k, v in obs.items()}
+    return obs[index]
+
+
+class TaskEnvs:
+    """N task environments stepped one after another; unlike the generic vector loop it keeps the rewards.
+
+    :param quadrant: restrict goals to this quadrant (see `GoalQuadrant`); settable between episodes.
+    """
+
+    def __init__(self, task: Task, num_envs: int, quadrant: int | None = None):
+        self.task = task
+        self.envs = [GoalQuadrant(make(task.name), task, quadrant) for _ in range(num_envs)]
+        self.num_envs = num_envs
+        self.symmetry: Symmetry | None = symmetry_of(self.envs[0])
+        self.observation_space = self.envs[0].observation_space
+        self.action_space = self.envs[0].action_space
+        self.horizon = int(self.envs[0].spec.max_episode_steps)
+        self._obs: list = []
+
+    @property
+    def quadrant(self) -> int | None:
+        return self.envs[0].quadrant
+
+    @quadrant.setter
+    def quadrant(self, q: int | None) -> None:
+        for e in self.envs:
+            e.quadrant = q
+
+    def reset(self, seeds) -> object:
+        self._obs = [env.reset(seed=int(s))[0] for env, s in zip(self.envs, seeds, strict=True)]
+        return stack_obs(self._obs)
+
+    def set_goals(self, goals) -> object:
+        """Give environment i the goals goals[i] (after a reset) and return the observations."""
+        for i, (env, g) in enumerate(zip(self.envs, goals, strict=True)):
+            self.task.set_goals(env.unwrapped, g)
+            self._obs[i] = self.task.with_goal(self._obs[i], self.task.current_goal(env.unwrapped))
+        return stack_obs(self._obs)
+
+    def set_states(self, states) -> object:
+        """Put environment i in states[i] (its full `get_state()` vector, goals included); the observations."""
+        self._obs = [env.unwrapped.set_state(s) for env, s in zip(self.envs, states, strict=True)]
+        return stack_obs(self._obs)
+
+    def step(self, actions) -> tuple[object, np.ndarray, np.ndarray]:
+        """(observations, rewards (N,), torso xy (N, 2))."""
+        rewards, xy = np.zeros(self.num_envs), np.zeros((self.num_envs, 2))
+        for i, (env, a) in enumerate(zip(self.envs, actions)):
+            self._obs[i], rewards[i], _, _, info = env.step(a)
+            xy[i] = info["xy"]
+        return stack_obs(self._obs), rewards, xy
+
+    def close(self) -> None:
+        for e in self.envs:
+            e.close()
+
+
+def episode_seeds(seed: int, n: int) -> list[int]:
+    return np.random.SeedSequence(seed).generate_state(n).tolist()
+
+
+# ---------------------------------------------------------------------------------------- the frozen skills
+@dataclass
+class SkillRun:
+    """A finished skill run: its config, its agent (frozen) and what its skills are."""
+
+    path: Path
+    config: Config
+    agent: nn.Module
+    symmetry: Symmetry | None
+    space: FourierSpace | None
+    epoch: int
+    env_steps: int
+
+    @property
+    def skill_dim(self) -> int:
+        return self.agent.skill_dim
+
+    @property
+    def equivariant(self) -> bool:
+        """Whether π^l(g·a | g·s, g·z) = π^l(a | s, z) holds by construction (up to PE-SAC's gates)."""
+        return self.config.algo == "gisd" and self.config.policy in ("equivariant", "partial")
+
+    def act(self, obs, z: np.ndarray) -> np.ndarray:
+        """The skill policy's deterministic action, tanh(μ(s, z))."""
+        return self.agent.act(obs, z, deterministic=True)
+
+
+def load_skill_run(run_dir, device: torch.device) -> SkillRun:
+    """The skill policy of a run folder (its newest readable checkpoint), frozen."""
+    from gisd.evaluation.evaluate import load_run_state, spaces_of
+    from gisd.training.trainer import skill_space
+
+    loaded = load_run_state(run_dir, str(device))
+    symmetry = spaces_of(loaded.cfg.env)[2]
+    loaded.agent.requires_grad_(False)
+    return SkillRun(Path(run_dir), loaded.cfg, loaded.agent, symmetry, skill_space(loaded.cfg, symmetry), loaded.epoch,
+                    loaded.env_steps)
+
+
+# ---------------------------------------------------------------------------------------- the high level
+class TaskTrunk(nn.Module):
+    """Task observation → feature vector, and the representation the features carry (None: unconstrained).
+
+    Vector observations pass unchanged (no normalisation: it would warp the symmetry); {"pixels", "goal"}
+    goes through a pixel encoder (flip-equivariant when `equivariant`) and the goal is appended.
+    """
+
+    def __init__(self, obs_space: gym.Space, symmetry: Symmetry | None, equivariant: bool):
+        super().__init__()
+        self.pixels = isinstance(obs_space, gym.spaces.Dict)
+        if equivariant and symmetry is None:
+            raise UserError("an equivariant high-level policy needs a task that declares its symmetry")
+        if not self.pixels:
+            self.encoder = None
+            self.out_dim = int(np.prod(obs_space.shape))
+            self.out_rep = symmetry.obs_rep if equivariant else None
+            if equivariant and self.out_rep is None:
+                raise UserError("an equivariant high-level policy needs the task's observation representation")
+            return
+        channels, size = obs_space["pixels"].shape[0], obs_space["pixels"].shape[-1]
+        if equivariant:
+            self.encoder = FlipEquivariantCNN(in_channels=channels, image_size=size)
+            if self.encoder.group != symmetry.group or symmetry.xy_rep is None:
+                raise UserError(f"the pixel high-level policy is flip-equivariant; the task's group is {symmetry.group.name}")
+            self.out_rep = direct_sum([self.encoder.out_rep, symmetry.xy_rep])
+        else:
+            self.encoder = PixelEncoder(in_channels=channels, image_size=size)
+            self.out_rep = None
+        self.out_dim = self.encoder.out_dim + 2
+
+    def forward(self, obs) -> torch.Tensor:
+        if not self.pixels:
+            return obs
+        return torch.cat([self.encoder(obs["pixels"]), obs["goal"]], dim=-1)
+
+
+class HighLevelActor(nn.Module):
+    """π^h(a | s): a tanh-Gaussian over R^D on the trunk's features."""
+
+    def __init__(self, trunk: TaskTrunk, head: PlainActor):
+        super().__init__()
+        self.trunk, self.head = trunk, head
+
+    def forward(self, obs):
+        return self.head(self.trunk(obs))
+
+
+class HighLevelCritic(nn.Module):
+    """Q^h(s, a) on the trunk's features and the high-level action."""
+
+    def __init__(self, trunk: TaskTrunk, head: PlainCritic):
+        super().__init__()
+        self.trunk, self.head = trunk, head
+
+    def inputs(self, obs, a):
+        return torch.cat([self.trunk(obs), a], dim=-1)
+
+    def forward(self, obs, a):
+        return self.head(self.inputs(obs, a))
+
+    def td_loss(self, obs, a, target):
+        return self.head.td_loss(self.inputs(obs, a), target)
+
+
+def build_high_level(obs_space: gym.Space, symmetry: Symmetry | None, skill_dim: int, skill_rep: Representation | None,
+                     hidden) -> tuple[HighLevelActor, HighLevelCritic, HighLevelCritic]:
+    """Actor and twin critics: Equivariant SAC when `skill_rep` is given (the skills' ρ_Z), plain SAC otherwise."""
+    equivariant = skill_rep is not None
+
+    def trunk():
+        return TaskTrunk(obs_space, symmetry, equivariant)
+
+    try:
+        t = trunk()
+        if not equivariant:
+            actor = HighLevelActor(t, PlainActor(t.out_dim, skill_dim, hidden))
+        else:
+            actor = HighLevelActor(t, EquivariantActor(t.out_rep, skill_rep, hidden))
+
+        def critic():
+            t = trunk()
+            if not equivariant:
+                return HighLevelCritic(t, PlainCritic(t.out_dim + skill_dim, hidden))
+            return HighLevelCritic(t, InvariantCritic(direct_sum([t.out_rep, skill_rep]), hidden))
+
+        return actor, critic(), critic()
+    except ValueError as exc:  # a width that is not a multiple of |G|, a skill representation that is not a signed permutation
+        raise UserError(f"cannot build the high-level networks: {exc}") from None
+
+
+def unit_skill(a: torch.Tensor, eps: float = 1e-6) -> torch.Tensor:
+    # z = a / ‖a‖: the skill policy was trained on unit skills; ‖ρ_Z(g) a‖ = ‖a‖, so this commutes with g
+    return a / a.norm(dim=-1, keepdim=True).clamp_min(eps)
+
+
+def to_tensor(obs, device: torch.device):
+    """Observations as tensors: uint8 pixels stay uint8 (the encoders scale them), the rest float32."""
+    if isinstance(obs, dict):
+        return {k: to_tensor(v, device) for k, v in obs.items()}
+    t = torch.as_tensor(obs, device=device)
+    return t if t.dtype == torch.uint8 else t.float()
+
+
+def act_on_task_obs(symmetry: Symmetry, g, obs):
+    """g·s for a batch of task observations (numpy), by the task's declared action."""
+    if isinstance(obs, dict):
+        return stack_obs([symmetry.act_obs(g, take_obs(obs, i)) for i in range(len(obs["goal"]))])
+    return symmetry.act_obs(g, obs)
+
+
+class HighLevelSAC(nn.Module):
+    """SAC on semi-MDP transitions (s, a, R, s'): twin critics, then the actor, then α, then the targets."""
+
+    def __init__(self, actor: HighLevelActor, critic1: HighLevelCritic, critic2: HighLevelCritic, *, skill_dim: int,
+                 lr: float, discount: float, tau: float, alpha_init: float, target_entropy: float, device: torch.device):
+        super().__init__()
+        self.actor, self.critic1, self.critic2 = actor, critic1, critic2
+        self.target1, self.target2 = copy.deepcopy(critic1), copy.deepcopy(critic2)
+        for p in list(self.target1.parameters()) + list(self.target2.parameters()):
+            p.requires_grad_(False)
+        self.log_alpha = nn.Parameter(torch.tensor(float(np.log(alpha_init))))
+        self.skill_dim, self.discount, self.tau, self.target_entropy = skill_dim, discount, tau, target_entropy
+        self.to(device)
+        self.device = device
+        self.optimizers = {
+            "critic": torch.optim.Adam(list(critic1.parameters()) + list(critic2.parameters()), lr=lr),
+            "actor": torch.optim.Adam(actor.parameters(), lr=lr),
+            "alpha": torch.optim.Adam([self.log_alpha], lr=lr),
+        }
+
+    @torch.no_grad()
+    def act(self, obs, deterministic: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """(a, z): the high-level action and the unit skill z = a / ‖a‖ it selects."""
+        a, _ = tanh_gaussian_sample(*self.actor(to_tensor(obs, self.device)), deterministic=deterministic)
+        return a.cpu().numpy(), unit_skill(a).cpu().numpy()
+
+    def _step(self, name: str, loss: torch.Tensor) -> None:
+        opt = self.optimizers[name]
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+
+    def min_q(self, obs, a):
+        return torch.min(self.critic1(obs, a), self.critic2(obs, a))
+
+    def update(self, batch: dict) -> dict[str, torch.Tensor]:
+        obs, a, reward, nxt = batch["obs"], batch["action"], batch["reward"], batch["next_obs"]
+        alpha = self.log_alpha.exp().detach()
+        with torch.no_grad():
+            next_a, next_log_prob = tanh_gaussian_sample(*self.actor(nxt))
+            next_q = torch.min(self.target1(nxt, next_a), self.target2(nxt, next_a))
+            # y = R + γ (min Q̄(s', a') − α log π(a' | s')): γ per high-level step; episodes end by time limit only
+            target = losses.bellman_target(reward, next_q, next_log_prob, alpha, self.discount)
+        critic_loss = self.critic1.td_loss(obs, a, target) + self.critic2.td_loss(obs, a, target)
+        self._step("critic", critic_loss)
+
+        new_a, log_prob = tanh_gaussian_sample(*self.actor(obs))
+        actor_loss = losses.actor_loss(self.min_q(obs, new_a), log_prob, alpha)
+        self._step("actor", actor_loss)
+
+        alpha_loss = losses.alpha_loss(self.log_alpha, log_prob, self.target_entropy)
+        self._step("alpha", alpha_loss)
+
+        losses.polyak_update(self.target1, self.critic1, self.tau)
+        losses.polyak_update(self.target2, self.critic2, self.tau)
+        return {"loss/critic": critic_loss.detach(), "loss/actor": actor_loss.detach(), "loss/alpha": alpha_loss.detach(),
+                "alpha": alpha, "q": target.mean(), "entropy": -log_prob.mean().detach()}
+
+    def training_state(self) -> dict:
+        return {"modules": self.state_dict(), "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()}}
+
+    def load_training_state(self, state: dict) -> None:
+        self.load_state_dict(state["modules"])
+        for k, o in self.optimizers.items():
+            o.load_state_dict(state["optimizers"][k])
+
+
+# ---------------------------------------------------------------------------------------- the semi-MDP
+@dataclass
+class SemiMDPEpisodes:
+    """N episodes of the semi-MDP, H = ⌈T / K⌉ high-level steps each.
+
+    :ivar obs: the H + 1 high-level observations, each a batch of N (arrays, or dicts of arrays).
+    :ivar actions: (N, H, D) high-level actions a; `skills` (N, H, D) the unit skills z they selected.
+    :ivar rewards: (N, H) task rewards summed over each high-level step's K low-level steps.
+    :ivar skill_trace: (N, T, D) the skill the skill policy ran at every low-level step.
+    :ivar xy: (N, T + 1, 2) torso positions.
+    """
+
+    obs: list
+    actions: np.ndarray
+    skills: np.ndarray
+    rewards: np.ndarray
+    skill_trace: np.ndarray
+    xy: np.ndarray
+
+    @property
+    def returns(self) -> np.ndarray:
+        return self.rewards.sum(axis=1)
+
+
+def rollout(envs: TaskEnvs, skills: SkillRun, choose, k: int, obs,
+            high_level_steps: int | None = None) -> SemiMDPEpisodes:
+    """Run the episodes that `obs` (just reset) starts: every K steps `choose(obs) -> (a, z)` picks the skills.
+
+    The last high-level step is shorter when K does not divide the horizon T; `high_level_steps` stops
+    the episodes after that many high-level steps (T becomes their length).
+    """
+    n = envs.num_envs
+    H = math.ceil(envs.horizon / k) if high_level_steps is None else min(high_level_steps, math.ceil(envs.horizon / k))
+    T = min(envs.horizon, H * k)
+    D = skills.skill_dim
+    out = SemiMDPEpisodes(obs=[obs], actions=np.zeros((n, H, D), np.float32), skills=np.zeros((n, H, D), np.float32),
+                          rewards=np.zeros((n, H)), skill_trace=np.zeros((n, T, D), np.float32), xy=np.zeros((n, T + 1, 2)))
+    out.xy[:, 0] = [e.unwrapped.xy for e in envs.envs]
+    for h in range(H):
+        a, z = choose(obs)
+        out.actions[:, h], out.skills[:, h] = a, z
+        for t in range(h * k, min(T, (h + 1) * k)):
+            obs, r, xy = envs.step(skills.act(envs.task.skill_obs(obs), z))
+            out.rewards[:, h] += r
+            out.skill_trace[:, t] = z
+            out.xy[:, t + 1] = xy
+        out.obs.append(obs)
+    return out
+
+
+class TransitionBuffer:
+    """A ring buffer of semi-MDP transitions (s, a, R, s'), vector or dict observations."""
+
+    def __init__(self, capacity: int, obs_example, action_dim: int):
+        self.capacity, self.size, self.pos = capacity, 0, 0
+
+        def like(x):
+            x = np.asarray(x)
+            return np.zeros((capacity, *x.shape), dtype=np.uint8 if x.dtype == np.uint8 else np.float32)
+
+        keys = list(obs_example) if isinstance(obs_example, dict) else [None]
+        self.obs = {k: like(obs_example[k] if k is not None else obs_example) for k in keys}
+        self.next_obs = {k: np.zeros_like(v) for k, v in self.obs.items()}
+        self.action = np.zeros((capacity, action_dim), np.float32)
+        self.reward = np.zeros(capacity, np.float32)
+
+    def __len__(self) -> int:
+        return self.size
+
+    def add_episodes(self, ep: SemiMDPEpisodes) -> None:
+        for h in range(ep.actions.shape[1]):
+            for i in range(ep.actions.shape[0]):
+                j = self.pos
+                for k in self.obs:
+                    self.obs[k][j] = ep.obs[h][k][i] if k is not None else ep.obs[h][i]
+                    self.next_obs[k][j] = ep.obs[h + 1][k][i] if k is not None else ep.obs[h + 1][i]
+                self.action[j], self.reward[j] = ep.actions[i, h], ep.rewards[i, h]
+                self.pos = (self.pos + 1) % self.capacity
+                self.size = min(self.size + 1, self.capacity)
+
+    def sample(self, n: int, rng: np.random.Generator, device: torch.device) -> dict:
+        idx = rng.integers(0, self.size, size=n)
+
+        def pick(store):
+            if None in store:
+                return to_tensor(store[None][idx], device)
+            return {k: to_tensor(v[idx], device) for k, v in store.items()}
+
+        return {"obs": pick(self.obs), "next_obs": pick(self.next_obs), "action": to_tensor(self.action[idx], device),
+                "reward": to_tensor(self.reward[idx], device)}
+
+
+# ---------------------------------------------------------------------------------------- configuration
+@dataclass
+class DownstreamConfig:
+    """A downstream run. Saved as `config.json` in its folder. METRA's protocol; smaller networks by default."""
+
+    run: str = ""
+    """The skill run folder whose (frozen) skill policy the high level commands."""
+    task: str = "ant-multigoal"
+    """`ant-multigoal` (needs an `ant` skill run) or `quadruped-goal` (needs a `quadruped` one)."""
+    steps: int = 100_000
+    """Total low-level environment steps of training."""
+    k: int = 25
+    """Low-level steps per high-level step (METRA: 25)."""
+    seed: int = 0
+    device: str = "auto"
+    goal_quadrant: int = 0
+    """Train on goals in this quadrant only (1: x > 0, y > 0, counter-clockwise to 4); 0: everywhere."""
+    high_level: str = "auto"
+    """`auto` (equivariant over equivariant GISD skills, plain otherwise), `equivariant` or `plain`."""
+
+    num_envs: int = 8
+    """Episodes collected side by side per epoch (METRA: 8)."""
+    grad_steps: int = 50
+    """SAC updates per epoch (METRA: 50 per 8 episodes)."""
+    learning_starts: int = 256
+    """Transitions stored before the first update."""
+    buffer_size: int = 1_000_000
+    batch_size: int = 256
+    hidden: tuple[int, ...] = (256, 256)
+    """Widths of the actor and critics (METRA: 1024, 1024)."""
+    lr: float = 3e-4
+    """Adam's step size for every network and α (METRA: 1e-4 with its wider networks)."""
+    discount: float = 0.99
+    """γ per high-level step."""
+    tau: float = 5e-3
+    alpha_init: float = 0.1
+    target_entropy_scale: float = 0.5
+    """Target entropy = -scale · D."""
+
+    eval_every: int = 10
+    """Evaluate the deterministic high-level policy every this many epochs."""
+    eval_episodes: int = 16
+    transfer_episodes: int = 16
+    """Episodes per quadrant in the final transfer evaluation (transfer.json)."""
+    torch_threads: int = 1
+    """CPU threads for torch: small networks gain little from more, and cores shared with other runs lose a lot."""
+    progress: bool = True
+
+    def validate(self) -> None:
+        task_named(self.task)
+        if self.high_level not in ("auto", "equivariant", "plain"):
+            raise UserError(f"unknown high_level {self.high_level!r}; valid: auto, equivariant, plain")
+        if self.goal_quadrant not in (0, 1, 2, 3, 4):
+            raise UserError(f"goal_quadrant must be 0 (everywhere) or 1-4, got {self.goal_quadrant}")
+        for name in ("steps", "k", "num_envs", "grad_steps", "buffer_size", "batch_size", "eval_every", "eval_episodes",
+                     "transfer_episodes", "torch_threads"):
+            if getattr(self, name) < 1:
+                raise UserError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.learning_starts < 0:
+            raise UserError(f"learning_starts must be >= 0, got {self.learning_starts}")
+        if not self.hidden or any(h < 1 for h in self.hidden):
+            raise UserError(f"hidden must be a non-empty list of positive widths, got {self.hidden}")
+        for name in ("lr", "tau", "alpha_init"):
+            if not getattr(self, name) > 0:
+                raise UserError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not 0 <= self.discount < 1:
+            raise UserError(f"discount must be in [0, 1), got {self.discount}")
+
+    def to_dict(self) -> dict:
+        return {**dataclasses.asdict(self), "hidden": list(self.hidden)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "DownstreamConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise UserError(f"unknown downstream config field(s) {unknown}")
+        return cls(**{**d, "hidden": tuple(d.get("hidden", cls.hidden))})
+
+
+def quadrant_label(q: int) -> str:
+    return "all" if not q else str(q)
+
+
+# ---------------------------------------------------------------------------------------- evaluation
+def evaluate(policy: HighLevelSAC, skills: SkillRun, envs: TaskEnvs, *, k: int, episodes: int, seed: int) -> np.ndarray:
+    """Returns of `episodes` episodes of the deterministic high-level policy on the envs' current goals."""
+    returns = []
+    for b in range(math.ceil(episodes / envs.num_envs)):
+        obs = envs.reset(episode_seeds(seed + 7919 * b, envs.num_envs))
+        ep = rollout(envs, skills, lambda o: policy.act(o, deterministic=True), k, obs)
+        returns.extend(ep.returns.tolist())
+    return np.asarray(returns[:episodes])
+
+
+def quadrant_orbit(symmetry: Symmetry | None, quadrant: int) -> list[int]:
+    """The quadrants g·(quadrant) for g in G: where the task of `quadrant`, turned or mirrored, lands."""
+    if symmetry is None or symmetry.xy_rep is None:
+        return [quadrant]
+    signs = np.asarray(QUADRANT_SIGNS[quadrant])
+    return sorted({quadrant_of(symmetry.xy_rep.apply(g, signs)) for g in symmetry.group})
+
+
+def evaluate_transfer(policy: HighLevelSAC, skills: SkillRun, envs: TaskEnvs, *, k: int, episodes: int = 16, seed: int = 0,
+                      trained_quadrant: int = 0, equivariant: bool = False) -> dict:
+    """Per-quadrant returns of the deterministic high-level policy, and on unrestricted goals.
+
+    For an equivariant π^h, acting on quadrant g·q is acting on quadrant q with the skill turned,
+    π^h(g·s) = g·π^h(s): its returns on the orbit of the training quadrant measure how far the
+    semi-MDP really is invariant (Theorem 2; PE-SAC skills and contacts break it a little). A plain
+    policy has no such map, and the quadrants it never saw test plain generalisation.
+    """
+    saved = envs.quadrant
+    out = {"method": skills.config.algo, "high_level": "equivariant" if equivariant else "plain", "k": k,
+           "trained_on": quadrant_label(trained_quadrant), "episodes": episodes, "quadrants": {}}
+    if trained_quadrant:
+        out["orbit_of_trained_quadrant"] = quadrant_orbit(envs.symmetry, trained_quadrant)
+    try:
+        for q in (0, 1, 2, 3, 4):
+            envs.quadrant = q or None
+            r = evaluate(policy, skills, envs, k=k, episodes=episodes, seed=seed)
+            out["quadrants"][quadrant_label(q)] = {"return": float(r.mean()),
+                                                   "stderr": float(r.std(ddof=1) / np.sqrt(len(r))) if len(r) > 1 else 0.0}
+    finally:
+        envs.quadrant = saved
+    return out
+
+
+# ---------------------------------------------------------------------------------------- the run
+METRIC_FIELDS = ["epoch", "env_steps", "episodes", "return", "return_std", "eval_return", "sps", "wall_time",
+                 "loss/critic", "loss/actor", "loss/alpha", "alpha", "q", "entropy"]
+
+
+def uses_equivariant_high_level(cfg: DownstreamConfig, skills: SkillRun) -> bool:
+    if cfg.high_level == "plain":
+        return False
+    if cfg.high_level == "equivariant" or skills.equivariant:
+        if skills.space is None:
+            raise UserError(f"an equivariant high-level policy needs GISD skills; {skills.path} is a {skills.config.algo} run")
+        return True
+    return False
+
+
+class Downstream:
+    """A downstream run: the frozen skills of `cfg.run`, the task envs, the high-level SAC, its folder `out`."""
+
+    def __init__(self, cfg: DownstreamConfig, out: Path | None = None, *, skills: SkillRun | None = None):
+        from gisd.training.trainer import resolve_device
+
+        cfg.validate()
+        self.cfg, self.out = cfg, Path(out) if out is not None else None
+        self.task = task_named(cfg.task)
+        self.device = resolve_device(cfg.device)
+        self.skills = skills or load_skill_run(cfg.run, self.device)
+        if self.skills.config.env != self.task.skill_env:
+            raise UserError(f"task {cfg.task} runs on skills learnt on {self.task.skill_env}; "
+                            f"{self.skills.path} was trained on {self.skills.config.env}")
+        torch.manual_seed(cfg.seed)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.envs = TaskEnvs(self.task, cfg.num_envs, cfg.goal_quadrant or None)
+        if cfg.k > self.envs.horizon:
+            raise UserError(f"k must be at most the episode length {self.envs.horizon}, got {cfg.k}")
+        self.equivariant = uses_equivariant_high_level(cfg, self.skills)
+        D = self.skills.skill_dim
+        rep = self.skills.space.representation if self.equivariant else None
+        actor, c1, c2 = build_high_level(self.envs.observation_space, self.envs.symmetry, D, rep, tuple(cfg.hidden))
+        self.agent = HighLevelSAC(actor, c1, c2, skill_dim=D, lr=cfg.lr, discount=cfg.discount, tau=cfg.tau,
+                                  alpha_init=cfg.alpha_init, target_entropy=-cfg.target_entropy_scale * D, device=self.device)
+        self.steps_per_epoch = cfg.num_envs * self.envs.horizon
+        self.epochs = math.ceil(cfg.steps / self.steps_per_epoch)
+        per_epoch = cfg.num_envs * math.ceil(self.envs.horizon / cfg.k)
+        self.buffer = TransitionBuffer(min(cfg.buffer_size, self.epochs * per_epoch),
+                                       self.envs.observation_space.sample(), D)
+        self.epoch, self.env_steps, self.wall_time = 0, 0, 0.0
+
+    # ---------------------------------------------------------------- folder
+    def prepare_folder(self) -> None:
+        if (self.out / "config.json").exists():
+            raise UserError(f"{self.out} already holds a downstream run; choose another --out")
+        try:
+            self.out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"cannot write to {self.out}: {exc.strerror or exc}") from None
+        ckpt.atomic_write_text(self.out / "config.json", json.dumps(self.cfg.to_dict(), indent=2) + "\n")
+
+    def save(self) -> Path:
+        path = self.out / "highlevel.pt"
+        ckpt.save_checkpoint(path, {"highlevel": self.agent.training_state(), "config": self.cfg.to_dict(),
+                                    "equivariant": self.equivariant, "epoch": self.epoch, "env_steps": self.env_steps})
+        return path
+
+    # ---------------------------------------------------------------- one epoch
+    def collect_epoch(self) -> SemiMDPEpisodes:
+        obs = self.envs.reset(episode_seeds(self.cfg.seed * 1_000_003 + self.epoch, self.cfg.num_envs))
+        ep = rollout(self.envs, self.skills, lambda o: self.agent.act(o), self.cfg.k, obs)
+        self.buffer.add_episodes(ep)
+        self.env_steps += self.steps_per_epoch
+        return ep
+
+    def update_epoch(self) -> dict:
+        if len(self.buffer) < max(self.cfg.learning_starts, 1):
+            return {}
+        acc: dict[str, list] = {}
+        for _ in range(self.cfg.grad_steps):
+            for key, v in self.agent.update(self.buffer.sample(self.cfg.batch_size, self.rng, self.device)).items():
+                acc.setdefault(key, []).append(v)
+        return {key: float(torch.stack(v).mean()) for key, v in acc.items()}
+
+    def train(self) -> dict:
+        """Train for `cfg.steps`, logging to metrics.csv and TensorBoard; returns the last row."""
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.prepare_folder()
+        writer = SummaryWriter(str(self.out / "tb"))
+        bar = _progress(self.cfg, self.epochs * self.steps_per_epoch)
+        last: dict = {}
+        try:
+            with open(self.out / "metrics.csv", "w", newline="") as f:
+                log = csv.DictWriter(f, fieldnames=METRIC_FIELDS, extrasaction="ignore")
+                log.writeheader()
+                while self.epoch < self.epochs:
+                    t0 = time.perf_counter()
+                    ep = self.collect_epoch()
+                    stats = self.update_epoch()
+                    self.epoch += 1
+                    row = {"epoch": self.epoch, "env_steps": self.env_steps, "episodes": self.epoch * self.cfg.num_envs,
+                           "return": float(ep.returns.mean()), "return_std": float(ep.returns.std()), **stats}
+                    if self.epoch % self.cfg.eval_every == 0 or self.epoch == self.epochs:
+                        row["eval_return"] = float(evaluate(self.agent, self.skills, self.envs, k=self.cfg.k,
+                                                            episodes=self.cfg.eval_episodes, seed=10_000 + self.cfg.seed).mean())
+                    dt = time.perf_counter() - t0
+                    self.wall_time += dt
+                    row.update(sps=round(self.steps_per_epoch / dt, 1), wall_time=round(self.wall_time, 2))
+                    log.writerow({key: ("" if row.get(key) is None else row[key]) for key in METRIC_FIELDS})
+                    f.flush()
+                    for key, v in row.items():
+                        if key not in ("epoch", "env_steps"):
+                            writer.add_scalar(key, v, self.env_steps)
+                    last = row
+                    if bar is not None:
+                        bar.update(self.steps_per_epoch)
+                        bar.set_postfix(ret=f"{row['return']:.1f}")
+        finally:
+            writer.close()
+            if bar is not None:
+                bar.close()
+        self.save()
+        return last
+
+    def transfer(self) -> dict:
+        """`evaluate_transfer` of the trained policy, written to transfer.json."""
+        result = evaluate_transfer(self.agent, self.skills, self.envs, k=self.cfg.k, episodes=self.cfg.transfer_episodes,
+                                   seed=20_000 + self.cfg.seed, trained_quadrant=self.cfg.goal_quadrant,
+                                   equivariant=self.equivariant)
+        if self.out is not None:
+            ckpt.atomic_write_text(self.out / "transfer.json", json.dumps(result, indent=2) + "\n")
+        return result
+
+    def close(self) -> None:
+        self.envs.close()
+
+
+def load_downstream(folder, device: str | None = None) -> Downstream:
+    """A finished downstream run (config.json and highlevel.pt in `folder`), its skills and policy restored."""
+    folder = Path(folder)
+    try:
+        cfg = DownstreamConfig.from_dict(json.loads((folder / "config.json").read_text()))
+    except FileNotFoundError:
+        raise UserError(f"{folder / 'config.json'} not found: not a downstream run folder") from None
+    except json.JSONDecodeError as exc:
+        raise UserError(f"{folder / 'config.json'} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    if device is not None:
+        cfg = dataclasses.replace(cfg, device=device)
+    state = ckpt.load_checkpoint(folder / "highlevel.pt")
+    run = Downstream(dataclasses.replace(cfg, num_envs=2, steps=1, buffer_size=1), folder)
+    run.cfg = cfg
+    run.agent.load_training_state(state["highlevel"])
+    run.epoch, run.env_steps = int(state["epoch"]), int(state["env_steps"])
+    return run
+
+
+def _progress(cfg: DownstreamConfig, total: int):
+    if not cfg.progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="step", dynamic_ncols=True, desc=f"downstream/{cfg.task}")
