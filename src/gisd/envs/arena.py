@@ -205,6 +205,7 @@ class PlanarArenaEnv(gym.Env):
 
     metadata = {"render_modes": []}
     coverage_region = (-HALF_WIDTH, HALF_WIDTH, -HALF_WIDTH, HALF_WIDTH)
+    walls = WALLS  # (xmin, xmax, ymin, ymax) boxes, for drawing
     """The square inside the outer wall (1,600 cells, of which 832 are free)."""
 
     def __init__(self):

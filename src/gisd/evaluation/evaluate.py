@@ -152,6 +152,15 @@ def coverage_region(env_name: str):
     return None if region is None else tuple(float(v) for v in region)
 
 
+def env_walls(env_name: str):
+    """The (xmin, xmax, ymin, ymax) wall boxes an environment declares for drawing, or None."""
+    env = make(env_name)
+    try:
+        return getattr(env.unwrapped, "walls", None)
+    finally:
+        env.close()
+
+
 def evaluate_run(run_dir, *, skills: int = METRA_SKILLS, seed: int | None = None, env_name: str | None = None,
                  video: bool = False, orbit: bool = False, horizon: int | None = None, orbit_skills: int = 8,
                  out_dir=None, device: str = "cpu") -> dict:
@@ -191,7 +200,8 @@ def evaluate_run(run_dir, *, skills: int = METRA_SKILLS, seed: int | None = None
         **coverage_metrics(traj["xy"], region), "coverage_region": list(region) if region is not None else None,
         "files": {"skills": "skills.png", "phi": "phi.png"},
     }
-    plots.plot_skills(traj["xy"], z, out / "skills.png", title=f"{what}: {result['coverage']} cells", region=region)
+    plots.plot_skills(traj["xy"], z, out / "skills.png", title=f"{what}: {result['coverage']} cells", region=region,
+                      walls=env_walls(env_name))
     plots.plot_phi(traj["phi"], z, out / "phi.png", title=f"φ(s_t) of {skills} skills, {what}")
     if video:
         plots.write_trajectory_video(traj["xy"], z, out / "video.gif", title=what, region=region)
