@@ -4,5 +4,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install-system-deps.sh
-python -m pip install -q "torch==2.13.0" -e ".[test]"
+python -m pip install -q "torch==2.13.0" -e ".[test,ray]"
 exec python -m pytest -q "$@"
