@@ -3,17 +3,24 @@
 from __future__ import annotations
 
 import argparse
+import io
+import os
 import sys
 
 from gisd import __version__
 from gisd.errors import UserError
 
 
+def printable(text: str) -> str:
+    """`text` on one line: control characters (a newline or carriage return in an argument) escaped."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with a one-line error and exit code 2 (argparse's own convention)."""
 
     def error(self, message: str):
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {printable(message)}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -27,25 +34,54 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.strerror:
+        names = [n for n in (exc.filename, exc.filename2) if n is not None]
+        return exc.strerror + (f": {' -> '.join(map(str, names))}" if names else "")
+    if isinstance(exc, MemoryError):
+        return f"out of memory{f' ({exc})' if str(exc) else ''}; use smaller sizes (buffer_size, num_envs, hidden, batch_size)"
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
+
+
+def _flush_stdout() -> None:
+    """Flush stdout inside the error handling: a full disk or a closed pipe there is this command's error.
+    After a failed flush stdout is pointed at os.devnull, so the interpreter's own flush at exit stays quiet."""
+    try:
+        sys.stdout.flush()
+    except OSError:
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError, AttributeError, io.UnsupportedOperation):
+            pass
+        raise
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; bad input, an unusable folder, a full disk or too little memory print one line and
+    return 2 (`--debug` shows the traceback instead)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return 0
     try:
-        return int(args.handler(args) or 0)
-    except (UserError, ValueError, FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError) as exc:
+        code = int(args.handler(args) or 0)
+        _flush_stdout()
+        return code
+    except (UserError, ValueError, OSError, MemoryError) as exc:
         if args.debug:
             raise
-        print(f"gisd {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:  # a full disk, an unwritable folder
-        if args.debug:
-            raise
-        print(f"gisd {args.command}: error: {exc.strerror or exc} ({exc.filename or ''})", file=sys.stderr)
+        try:
+            _flush_stdout()
+        except OSError:
+            pass
+        print(f"gisd {args.command}: error: {printable(_one_line(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        if args.debug:
+            raise
         print(f"gisd {args.command}: interrupted", file=sys.stderr)
         return 130
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+from gisd.commands.train import _seed
 from gisd.errors import UserError
 
 
@@ -19,7 +20,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("--env", required=True, help="environment short name or gisd/ id (e.g. ant, ant-multigoal)")
     p.add_argument("--samples", type=int, default=64, help="transitions to test (default 64)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the rollouts, actions and resets (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the rollouts, actions and resets (default 0)")
     p.add_argument("--tol", type=float, default=1e-6, help="largest accepted state/observation error (default 1e-6)")
     p.add_argument("--reset-samples", type=int, default=1000, help="resets for the reset-invariance test; 0 skips it (default 1000)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
@@ -32,6 +33,10 @@ def run(args) -> int:
 
     if args.samples < 1:
         raise UserError(f"--samples must be >= 1, got {args.samples}")
+    if args.reset_samples < 0:
+        raise UserError(f"--reset-samples must be >= 0 (0 skips the reset test), got {args.reset_samples}")
+    if not 0 <= args.tol < float("inf"):
+        raise UserError(f"--tol must be a finite number >= 0, got {args.tol}")
     name = env_id(args.env)  # unknown names: ValueError listing the valid ones
     try:
         env = make(name)

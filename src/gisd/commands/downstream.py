@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from gisd.commands.train import _positive_int, parse_override
+from gisd.commands.train import _positive_int, _seed, parse_override
 from gisd.errors import UserError
 
 QUADRANT_CHOICES = {"all": 0, "one": 1, "1": 1, "2": 2, "3": 3, "4": 4}
@@ -24,7 +24,7 @@ def register(sub) -> None:
     p.add_argument("--out", type=Path, required=True, help="folder for the downstream run")
     p.add_argument("--steps", type=_positive_int, help="low-level environment steps of training (default 100,000)")
     p.add_argument("--k", type=_positive_int, help="low-level steps per high-level step (default 25)")
-    p.add_argument("--seed", type=int)
+    p.add_argument("--seed", type=_seed)
     p.add_argument("--goal-quadrant", "--quadrants", dest="goal_quadrant", choices=list(QUADRANT_CHOICES),
                    help="train on goals in one quadrant around the start (1: x > 0, y > 0; 'one' = 1) or everywhere "
                         "('all', the default); transfer.json evaluates every quadrant either way")

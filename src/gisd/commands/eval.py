@@ -14,7 +14,7 @@ def register(sub) -> None:
                                    "the sphere) and write skills.png, phi.png and eval.json into RUN/eval/.")
     p.add_argument("run", type=Path, metavar="RUN", help="run folder (config.json and ckpt_<epoch>.pt)")
     p.add_argument("--skills", type=_positive_int, default=48, help="trajectories, one skill each (METRA: 48)")
-    p.add_argument("--seed", type=int, help="evaluation seed (default: the run's, as the trainer evaluates)")
+    p.add_argument("--seed", type=_seed, help="evaluation seed (default: the run's, as the trainer evaluates)")
     p.add_argument("--env", help="evaluate in another environment with the same spaces (default: the run's)")
     p.add_argument("--json", action="store_true", help="print eval.json instead of a summary")
     p.add_argument("--video", action="store_true", help="also write video.gif of the (x, y) trajectories")
@@ -29,6 +29,12 @@ def register(sub) -> None:
 
 def _positive_int(text: str) -> int:
     from gisd.commands.train import _positive_int as check
+
+    return check(text)
+
+
+def _seed(text: str) -> int:
+    from gisd.commands.train import _seed as check
 
     return check(text)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 from pathlib import Path
 
@@ -21,10 +22,11 @@ def register(sub) -> None:
     p.add_argument("--policy", choices=["equivariant", "partial", "plain"], help="GISD's SAC variant")
     p.add_argument("--irreps", help="frequency mask of GISD skills, e.g. rot1, trivial, 'trivial,flip,trivial,flip'")
     p.add_argument("--steps", type=_positive_int, help="total environment steps")
-    p.add_argument("--seed", type=int)
-    p.add_argument("--out", type=Path, help="run folder (default runs/PRESET-seedN)")
+    p.add_argument("--seed", type=_seed)
+    p.add_argument("--out", type=_folder, help="run folder (default runs/PRESET-seedN)")
     p.add_argument("--device", help="auto (default), cpu, cuda, cuda:N")
-    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from its last usable checkpoint (starts it if --out holds no run yet)")
     p.add_argument("--set", dest="overrides", nargs="+", default=[], metavar="KEY=VALUE",
                    help="override any config field, typed (e.g. hidden=256,256 lr=3e-4 eval_every=5)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -43,6 +45,26 @@ def _positive_int(text: str) -> int:
     return v
 
 
+def _seed(text: str) -> int:
+    import argparse
+
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer seed, got {text!r}") from None
+    if not 0 <= v < 2**32:
+        raise argparse.ArgumentTypeError(f"expected a seed in [0, 2**32), got {v}")
+    return v
+
+
+def _folder(text: str) -> Path:
+    import argparse
+
+    if not text.strip() or "\0" in text:
+        raise argparse.ArgumentTypeError(f"expected a folder path, got {text!r}")
+    return Path(text)
+
+
 def parse_override(cfg, item: str) -> tuple[str, object]:
     """KEY=VALUE, converted to the type of the config field KEY."""
     key, sep, value = item.partition("=")
@@ -59,9 +81,12 @@ def parse_override(cfg, item: str) -> tuple[str, object]:
             return key, value.lower() in ("true", "1", "yes")
         if isinstance(current, tuple):
             return key, tuple(int(v) for v in value.split(",") if v.strip())
-        return key, type(current)(value)
+        parsed = type(current)(value)
     except ValueError:
         raise UserError(f"--set {key}: cannot read {value!r} as {type(current).__name__}") from None
+    if isinstance(parsed, float) and not math.isfinite(parsed):
+        raise UserError(f"--set {key}: expected a finite number, got {value!r}")
+    return key, parsed
 
 
 def resolve_config(args):
@@ -73,7 +98,7 @@ def resolve_config(args):
         raise UserError("--resume needs --out, the run folder to continue")
     if args.preset:
         cfg = preset(args.preset)
-    elif args.resume:
+    elif args.resume and (args.out / "config.json").exists():
         cfg = Config.load(args.out / "config.json")
     else:
         name = default_preset_for(explicit.get("env", "arena"), explicit.get("algo", "gisd"))
@@ -90,17 +115,30 @@ def resolve_config(args):
 
 def run(args) -> int:
     from gisd.agents.skill_discovery import NonFiniteError
-    from gisd.training.trainer import Trainer
+    from gisd.training.trainer import STOP_EXIT_CODES, Trainer
 
     cfg, out = resolve_config(args)
     trainer = Trainer(cfg, out, resume=args.resume)
+    if args.resume:
+        start = (f"resuming from {trainer.resumed_from.name}, epoch {trainer.epoch}" if trainer.resumed_from
+                 else "no checkpoint yet: starting from epoch 0" if trainer.resume else "no run there yet: starting it")
+        print(f"--resume: {start}", flush=True)
     print(f"run folder: {out}  ({cfg.algo} on {cfg.env}, {cfg.steps:,} env steps, device {trainer.device}, "
           f"replay buffer {trainer.buffer.nbytes / 2**20:.0f} MiB)", flush=True)
     try:
         last = trainer.train()
     except NonFiniteError as exc:
-        print(f"gisd train: stopped: {exc}; the last good checkpoint in {out} is kept", file=sys.stderr)
+        from gisd.training.checkpoint import checkpoint_paths
+
+        paths = checkpoint_paths(out)
+        kept = f"the last good checkpoint, {paths[0]}, is kept" if paths else "no checkpoint had been written yet"
+        print(f"gisd train: stopped: {exc}; {kept}", file=sys.stderr)
         return 1
+    finally:
+        trainer.close()
+    if trainer.stopped_by:
+        print(f"stopped by {trainer.stopped_by} at epoch {trainer.epoch}, checkpoint written; continue with --resume", flush=True)
+        return STOP_EXIT_CODES.get(trainer.stopped_by, 1)
     cov = last.get("coverage")
     print(f"done: {trainer.env_steps:,} env steps, coverage {cov if cov is not None else 'n/a'} cells; "
           f"skill plot {out / 'skills.png'}, metrics {out / 'metrics.csv'}", flush=True)

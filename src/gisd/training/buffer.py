@@ -6,9 +6,13 @@ of step t is observation t+1 of the same slot, so nothing is stored twice. Pixel
 their newest frame per step and are rebuilt at sampling time (the first frame repeated before the
 episode's start, as the environment does at reset), which divides the memory of a pixel buffer by the
 stack depth. All memory is taken at construction: a capacity that does not fit is refused up front.
+The filled part is saved in checkpoints without a copy, so saving does not double the buffer's memory.
 """
 
 from __future__ import annotations
+
+import os
+from pathlib import Path
 
 import numpy as np
 
@@ -16,19 +20,30 @@ from gisd.errors import UserError
 
 
 def available_memory_bytes() -> int | None:
+    """Memory this process can still take: the machine's available memory, or less under a cgroup limit."""
+    found = []
     try:
         with open("/proc/meminfo") as f:
             for line in f:
                 if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
+                    found.append(int(line.split()[1]) * 1024)
+    except (OSError, ValueError, IndexError):
         pass
-    try:
-        import os
-
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
+    if not found:
+        try:
+            found.append(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+        except (ValueError, OSError, AttributeError):
+            pass
+    try:  # a container's limit (cgroup v2), which /proc/meminfo does not show; its idle page cache is reclaimable
+        cgroup = Path("/sys/fs/cgroup")
+        limit = (cgroup / "memory.max").read_text().strip()
+        if limit != "max":
+            stat = dict(line.split() for line in (cgroup / "memory.stat").read_text().splitlines())
+            used = int((cgroup / "memory.current").read_text()) - int(stat.get("inactive_file", 0))
+            found.append(int(limit) - used)
+    except (OSError, ValueError):
+        pass
+    return min(found) if found else None
 
 
 class EpisodeReplayBuffer:
@@ -104,17 +119,25 @@ class EpisodeReplayBuffer:
         }
 
     def state_dict(self) -> dict:
+        """The filled slots as tensors viewing the buffer's own memory (a leading slice is contiguous, and
+        torch saves only the viewed bytes)."""
         import torch
 
         n = self.filled
-        return {"obs": torch.from_numpy(self.obs[:n].copy()), "actions": torch.from_numpy(self.actions[:n].copy()),
-                "skills": torch.from_numpy(self.skills[:n].copy()), "next_slot": self.next_slot, "filled": self.filled}
+        return {"obs": torch.from_numpy(self.obs[:n]), "actions": torch.from_numpy(self.actions[:n]),
+                "skills": torch.from_numpy(self.skills[:n]), "next_slot": self.next_slot, "filled": self.filled}
 
     def load_state_dict(self, state: dict) -> None:
-        n = int(state["filled"])
+        n, next_slot = int(state["filled"]), int(state["next_slot"])
         if n > self.episodes:
             raise UserError(f"the saved replay buffer holds {n} episodes, more than this run's capacity {self.episodes}")
+        if not 0 <= next_slot < self.episodes:
+            raise UserError(f"the saved replay buffer's next slot {next_slot} is outside this run's {self.episodes} slots")
+        for name, ours in (("obs", self.obs), ("actions", self.actions), ("skills", self.skills)):
+            if tuple(state[name].shape) != (n, *ours.shape[1:]):
+                raise UserError(f"the saved replay buffer's {name} have shape {tuple(state[name].shape)}, "
+                                f"this run's hold {(n, *ours.shape[1:])}")
         self.obs[:n] = state["obs"].numpy()
         self.actions[:n] = state["actions"].numpy()
         self.skills[:n] = state["skills"].numpy()
-        self.filled, self.next_slot = n, int(state["next_slot"])
+        self.filled, self.next_slot = n, next_slot

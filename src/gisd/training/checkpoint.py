@@ -1,10 +1,16 @@
 """Crash-safe, code-free checkpoints.
 
-A checkpoint is a file written by `torch.save` holding only plain containers (dicts, lists, str, int,
-float, bool, None) and tensors, and it is read back with `torch.load(weights_only=True)`, which refuses
-anything else: a crafted pickle that would run code on load is rejected. Every file is written to a
-temporary name, flushed with fsync and renamed over the target, so a kill at any moment leaves either
-the old file or the new one, never half of one. A format tag and version travel in the file.
+A checkpoint is a file written by `torch.save` (a zip archive) holding only plain containers (dicts,
+lists, str, int, float, bool, None) and tensors. Reading one checks, in order, that it is a zip archive
+(a file cut short by a full disk or a copy has lost its directory at the end), that every member matches
+the CRC-32 the archive records for it (torch itself does not check, so flipped bytes in a tensor would
+otherwise load silently), and then unpickles it with `torch.load(weights_only=True)`, which refuses any
+object but those plain types: a crafted pickle that would run code on load is rejected before it runs.
+A format tag and version travel in the file.
+
+Every file is written to a temporary name beside its target, flushed with fsync and renamed over it, so a
+kill at any moment leaves either the old file or the new one, never half of one; a temporary left by a
+kill is removed the next time the folder is resumed.
 """
 
 from __future__ import annotations
@@ -13,6 +19,7 @@ import os
 import pickle
 import tempfile
 import zipfile
+import zlib
 from pathlib import Path
 
 import torch
@@ -21,6 +28,7 @@ from gisd.errors import UserError
 
 FORMAT = "gisd-checkpoint"
 VERSION = 1
+ZIP_MAGIC = b"PK\x03\x04"
 
 
 def _fsync_dir(path: Path) -> None:
@@ -57,31 +65,103 @@ def atomic_write_text(path: Path, text: str) -> None:
     atomic_write_bytes(path, lambda f: f.write(text.encode()))
 
 
+def remove_stale_temporaries(folder: Path) -> list[Path]:
+    """Delete the temporaries that a kill during `atomic_write_bytes` left in `folder`; returns them."""
+    stale = sorted(Path(folder).glob(".*.tmp"))
+    for p in stale:
+        p.unlink(missing_ok=True)
+    return stale
+
+
+class _WriteErrors:
+    """A file wrapper that keeps the OSError of a failed write: torch.save reports a full disk only as
+    RuntimeError("unexpected pos …"), and the cause is what a user needs to read."""
+
+    def __init__(self, f):
+        self.f, self.error = f, None
+
+    def write(self, data) -> int:
+        try:
+            return self.f.write(data)
+        except OSError as exc:
+            self.error = exc
+            raise
+
+    def flush(self) -> None:
+        self.f.flush()
+
+
+def _torch_save(data: dict, f) -> None:
+    out = _WriteErrors(f)
+    try:
+        torch.save(data, out)
+    except RuntimeError:
+        if out.error is not None:
+            raise out.error from None
+        raise
+
+
 def save_checkpoint(path: Path, payload: dict) -> None:
-    """Write `payload` (plain containers and tensors only) atomically, tagged with the format version."""
+    """Write `payload` (plain containers and tensors only) atomically, tagged with the format version.
+    A failed write (a full disk) raises its OSError and leaves the previous file at `path` as it was."""
     data = {"format": FORMAT, "version": VERSION, **payload}
-    atomic_write_bytes(path, lambda f: torch.save(data, f))
+    crc = torch.serialization.get_crc32_options()
+    torch.serialization.set_crc32_options(True)  # the CRCs are what `load_checkpoint` verifies
+    try:
+        atomic_write_bytes(path, lambda f: _torch_save(data, f))
+    finally:
+        torch.serialization.set_crc32_options(crc)
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    return lines[0][:160] if lines else type(exc).__name__
+
+
+def _verify_archive(path: Path) -> None:
+    """Refuse a file that is not a whole, intact zip archive, before any of it is unpickled."""
+    with open(path, "rb") as f:
+        head = f.read(4)
+    if len(head) < len(ZIP_MAGIC) and ZIP_MAGIC.startswith(head):
+        raise UserError(f"checkpoint {path} is truncated (to {len(head)} bytes)")
+    if head != ZIP_MAGIC:
+        kind = "a bare pickle" if head[:1] == b"\x80" else "not a torch.save archive"
+        raise UserError(f"{path} is not a gisd checkpoint ({kind}); refused without unpickling it")
+    try:
+        with zipfile.ZipFile(path) as z:
+            bad = z.testzip()
+    except zipfile.BadZipFile as exc:
+        raise UserError(f"checkpoint {path} is truncated ({_first_line(exc)}: its directory at the end is missing)") from None
+    except (EOFError, OSError, zlib.error, ValueError, NotImplementedError) as exc:
+        raise UserError(f"checkpoint {path} is corrupted ({_first_line(exc)})") from None
+    if bad is not None:
+        raise UserError(f"checkpoint {path} is corrupted (member {bad} does not match its CRC-32)")
 
 
 def load_checkpoint(path: Path) -> dict:
-    """Read a checkpoint without executing code; UserError says whether it is missing, truncated, unsafe or foreign."""
+    """Read a checkpoint without executing code; UserError says whether it is missing, truncated, corrupted,
+    unsafe, foreign or of another format version.
+
+    Tensors come back memory-mapped from the file (a replay buffer is not held twice in memory while it is
+    restored); copy what must outlive the file.
+    """
     path = Path(path)
     if not path.is_file():
         raise UserError(f"checkpoint {path} does not exist")
+    _verify_archive(path)
     try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
+        data = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
     except pickle.UnpicklingError as exc:
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        if "weights_only" in str(exc) or "Unsupported global" in str(exc) or "GLOBAL" in str(exc):
-            raise UserError(f"checkpoint {path} contains objects that could run code on load; refused ({msg[:160]})") from None
-        raise UserError(f"checkpoint {path} is corrupted ({msg[:160]})") from None
-    except (RuntimeError, EOFError, zipfile.BadZipFile, ValueError, OSError) as exc:
-        text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise UserError(f"checkpoint {path} is truncated or corrupted ({text[:160]})") from None
+        unsafe = [ln.strip() for ln in str(exc).splitlines() if "GLOBAL" in ln or "Unsupported" in ln]
+        if unsafe:
+            raise UserError(f"checkpoint {path} holds objects that could run code on load; refused ({unsafe[0][:160]})") from None
+        raise UserError(f"checkpoint {path} is corrupted ({_first_line(exc)})") from None
+    except (RuntimeError, EOFError, zipfile.BadZipFile, ValueError, OSError, KeyError, TypeError, AttributeError) as exc:
+        raise UserError(f"checkpoint {path} is corrupted ({_first_line(exc)})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise UserError(f"{path} is not a gisd checkpoint")
+        raise UserError(f"{path} is not a gisd checkpoint (no {FORMAT!r} tag)")
     if data.get("version") != VERSION:
-        raise UserError(f"checkpoint {path} has format version {data.get('version')}, this gisd reads version {VERSION}")
+        raise UserError(f"checkpoint {path} has format version {data.get('version')!r}; this gisd reads version {VERSION}")
     return data
 
 

@@ -5,7 +5,20 @@ trajectories of 200 steps), then `grad_steps` updates once `learning_starts` tra
 The run folder holds config.json, metrics.csv, TensorBoard events (tb/), checkpoints (ckpt_<epoch>.pt,
 rotated) and the latest skill plot (skills.png). Everything a resumed run needs is in the checkpoint —
 networks, optimisers, λ, α, the RNG states, the counters and the replay buffer — so that `--resume`
-continues a CPU run with a fixed seed exactly as if it had never stopped.
+continues a CPU run with a fixed seed exactly as if it had never stopped. The replay buffer is saved
+because without it a resumed agent would train on a fresh, small buffer and take a different path; it
+makes a checkpoint as large as the filled part of the buffer.
+
+Crash safety. Each epoch appends its metrics row, then (every `checkpoint_every` epochs) writes a
+checkpoint atomically. After a kill at any point, `--resume` restores the newest usable checkpoint (an
+unreadable one is reported and the previous one used), drops the metrics rows written after it, and
+purges TensorBoard events past it, so no row is lost or doubled. The environments' randomness needs no
+saving: every epoch resets the training environments with a seed derived from (seed, epoch), and every
+evaluation resets its environments with a fixed seed.
+
+Numerical guards. A NaN or infinite observation, action, loss, reward or weight stops the run with a
+`NonFiniteError` naming the quantity and the env step, before the epoch's checkpoint is written, so the
+last checkpoint on disk is always a finite one.
 """
 
 from __future__ import annotations
@@ -13,9 +26,12 @@ from __future__ import annotations
 import csv
 import io
 import math
+import os
 import signal
+import sys
+import threading
 import time
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +39,7 @@ import torch
 
 from gisd.agents.networks import build_networks, orbit_averaged_statistics
 from gisd.agents.skill_discovery import NonFiniteError, SkillAgent, check_finite
-from gisd.envs import make, symmetry_of
+from gisd.envs import make
 from gisd.envs.vector import make_vector
 from gisd.errors import UserError
 from gisd.evaluation.coverage import coverage, region_coverage
@@ -38,6 +54,8 @@ METRIC_FIELDS = ["epoch", "env_steps", "coverage", "coverage_frac", "sps", "wall
 
 # fields a resumed run may change: train longer, on another device, with or without a progress bar
 RESUMABLE_CHANGES = ("steps", "device", "progress")
+# what a stop signal makes the run exit with (the shell's 128 + signal number)
+STOP_EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
 
 
 def resolve_device(name: str) -> torch.device:
@@ -45,10 +63,14 @@ def resolve_device(name: str) -> torch.device:
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     try:
         dev = torch.device(name)
-    except RuntimeError:
-        raise UserError(f"unknown device {name!r}; use auto, cpu, cuda or cuda:N") from None
+    except (RuntimeError, ValueError, TypeError):
+        dev = None
+    if dev is None or dev.type not in ("cpu", "cuda"):  # e.g. "meta" holds no data, a run cannot train on it
+        raise UserError(f"unknown device {name!r}; use auto, cpu, cuda or cuda:N")
     if dev.type == "cuda" and not torch.cuda.is_available():
         raise UserError(f"device {name!r} asked for, but CUDA is not available on this machine")
+    if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
+        raise UserError(f"device {name!r} asked for, but this machine has {torch.cuda.device_count()} CUDA device(s)")
     return dev
 
 
@@ -99,40 +121,68 @@ class MetricsLog:
         self.path = path
 
     def truncate_after(self, epoch: int) -> None:
+        """Keep the rows of epochs 1..`epoch` (rewritten atomically, so a kill here loses nothing)."""
         if not self.path.exists():
             return
-        rows = self.read()
-        keep = [r for r in rows if int(r["epoch"]) <= epoch]
+        keep = [r for r in self.read() if r["epoch"] <= epoch]
         buf = io.StringIO()
-        w = csv.DictWriter(buf, fieldnames=METRIC_FIELDS)
+        w = csv.DictWriter(buf, fieldnames=METRIC_FIELDS, extrasaction="ignore")
         w.writeheader()
         w.writerows(keep)
-        ckpt.atomic_write_text(self.path, buf.getvalue())
+        with _writing(self.path):
+            ckpt.atomic_write_text(self.path, buf.getvalue())
 
     def read(self) -> list[dict]:
-        with open(self.path, newline="") as f:
-            text = f.read()
+        """The rows, epoch as an int; a last row cut short by a kill or a full disk is left out."""
+        try:
+            with open(self.path, newline="") as f:
+                text = f.read()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise UserError(f"cannot read {self.path}: {getattr(exc, 'strerror', None) or exc}") from None
         lines = text.splitlines(keepends=True)
         if lines and not text.endswith("\n"):
-            lines = lines[:-1]  # a row cut by a kill is not a row
-        return list(csv.DictReader(lines))
+            lines = lines[:-1]
+        rows = []
+        for n, r in enumerate(csv.DictReader(lines), start=2):
+            try:
+                r["epoch"] = int(r["epoch"])
+            except (KeyError, TypeError, ValueError):
+                raise UserError(f"{self.path}, line {n}: not a metrics row (no epoch number)") from None
+            rows.append(r)
+        return rows
 
     def append(self, row: dict) -> None:
-        new = not self.path.exists()
-        with open(self.path, "a", newline="") as f:
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        with _writing(self.path), open(self.path, "a", newline="") as f:
             w = csv.DictWriter(f, fieldnames=METRIC_FIELDS, extrasaction="ignore")
             if new:
                 w.writeheader()
             w.writerow({k: ("" if row.get(k) is None else row[k]) for k in METRIC_FIELDS})
             f.flush()
+            os.fsync(f.fileno())  # on disk before the checkpoint that counts it
+
+
+@contextmanager
+def _writing(path: Path):
+    """Report a failed write (a full disk, an unwritable folder) as a one-line UserError naming the file."""
+    try:
+        yield
+    except OSError as exc:
+        raise UserError(f"cannot write {path}: {exc.strerror or exc}") from None
 
 
 @contextmanager
 def stop_signals():
-    """Turn SIGINT/SIGTERM into a flag, so the loop checkpoints and exits between epochs."""
+    """Turn the first SIGINT/SIGTERM into a flag, so the loop checkpoints and exits at the end of the epoch;
+    a second one stops at once (KeyboardInterrupt), leaving the last checkpoint as it is."""
     state = {"stop": None}
+    if threading.current_thread() is not threading.main_thread():  # only the main thread may take signals
+        yield state
+        return
 
     def handler(signum, frame):
+        if state["stop"] is not None:
+            raise KeyboardInterrupt
         state["stop"] = signal.Signals(signum).name
 
     previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -144,11 +194,20 @@ def stop_signals():
 
 
 class Trainer:
+    """:param resume: continue the run in `out` from its newest usable checkpoint (a folder that holds no
+        run yet, as after a kill before its config was written, starts one).
+    :ivar resumed_from: the checkpoint the run continued from (None for a fresh start).
+    :ivar stopped_by: the signal that stopped `train` early ("SIGINT", "SIGTERM"), else None.
+    """
+
     def __init__(self, cfg: Config, out: Path, resume: bool = False):
         cfg.validate()
+        check_seed(cfg.seed)
         self.cfg, self.out = cfg, Path(out)
         self.device = resolve_device(cfg.device)
-        self._prepare_folder(resume)
+        self.resume = resume and self._check_resumable()
+        if not self.resume:
+            self._check_creatable()
         torch.manual_seed(cfg.seed)
         self.rng = np.random.default_rng(cfg.seed)
         self.env = make_vector(cfg.env, cfg.num_envs, seed=cfg.seed)
@@ -160,79 +219,121 @@ class Trainer:
         pixels = len(obs_shape) == 3
         self.buffer = EpisodeReplayBuffer(cfg.buffer_size, self.T, obs_shape, action_dim, self.agent.skill_dim,
                                           obs_dtype=np.uint8 if pixels else np.float32, frame_stack=3 if pixels else 1)
+        self.coverage_region = _coverage_region(cfg.env)
         self.metrics = MetricsLog(self.out / "metrics.csv")
         self.epoch, self.env_steps, self.wall_time = 0, 0, 0.0
-        if resume:
-            self._restore()
+        self.resumed_from: Path | None = None
+        self.stopped_by: str | None = None
         self.eval_env = None
+        if self.resume:
+            self._restore()
+        else:
+            self._create_folder()
 
     # ---------------------------------------------------------------- run folder
-    def _prepare_folder(self, resume: bool) -> None:
+    def _check_resumable(self) -> bool:
+        """Whether `out` holds a run made with this config (False: none yet); UserError if it is another run."""
+        if self.out.exists() and not self.out.is_dir():
+            raise UserError(f"--resume: {self.out} is not a folder")
         cfg_path = self.out / "config.json"
-        if resume:
-            if not self.out.is_dir():
-                raise UserError(f"--resume: {self.out} is not a folder")
-            saved = Config.load(cfg_path)
-            mine, theirs = self.cfg.to_dict(), saved.to_dict()
-            diff = sorted(k for k in mine if k not in RESUMABLE_CHANGES and mine[k] != theirs.get(k))
-            if diff:
-                shown = ", ".join(f"{k}: {theirs.get(k)!r} there, {mine[k]!r} here" for k in diff[:4])
-                raise UserError(f"--resume: {self.out} was made with another config ({shown})")
-            return
-        if cfg_path.exists():
+        if not cfg_path.exists():
+            return False
+        diff = _config_changes(self.cfg.to_dict(), Config.load(cfg_path).to_dict())
+        if diff:
+            raise UserError(f"--resume: {self.out} was made with another config ({diff})")
+        return True
+
+    def _check_creatable(self) -> None:
+        """Refuse, before anything is built, a folder that holds a run already or cannot be made."""
+        if (self.out / "config.json").exists():
             raise UserError(f"{self.out} already holds a run; pass --resume to continue it or choose another --out")
+        existing = next((p for p in (self.out, *self.out.absolute().parents) if p.exists()), None)
+        if existing is not None and not existing.is_dir():
+            raise UserError(f"cannot write to {self.out}: {existing} is not a folder")
+        if existing is not None and not os.access(existing, os.W_OK | os.X_OK):
+            raise UserError(f"cannot write to {self.out}: {existing} is not writable")
+
+    def _create_folder(self) -> None:
         try:
             self.out.mkdir(parents=True, exist_ok=True)
-            self.cfg.save(cfg_path)
+            self.cfg.save(self.out / "config.json")
         except OSError as exc:
             raise UserError(f"cannot write to {self.out}: {exc.strerror or exc}") from None
 
     def _restore(self) -> None:
-        paths = ckpt.checkpoint_paths(self.out)
-        if not paths:
-            self.metrics.truncate_after(0)
-            return
-        errors = []
-        for path in paths:  # the newest readable one: a corrupted file falls back to the previous
+        """Continue from the newest checkpoint that loads and fits; report each newer one that did not."""
+        ckpt.remove_stale_temporaries(self.out)
+        refused = []
+        for path in ckpt.checkpoint_paths(self.out):
             try:
-                state = ckpt.load_checkpoint(path)
-                break
+                self._apply(ckpt.load_checkpoint(path), path)
             except UserError as exc:
-                errors.append(str(exc))
+                refused.append(str(exc))
+                continue
+            self.resumed_from = path
+            for reason in refused:
+                print(f"warning: {reason}; falling back to the previous checkpoint", file=sys.stderr, flush=True)
+            break
         else:
-            raise UserError("no readable checkpoint: " + "; ".join(errors))
-        self.agent.load_training_state(state["agent"])
-        self.buffer.load_state_dict(state["buffer"])
-        self.rng.bit_generator.state = _rng_state_from(state["numpy_rng"])
-        torch.set_rng_state(state["torch_rng"])
-        self.epoch, self.env_steps, self.wall_time = int(state["epoch"]), int(state["env_steps"]), float(state["wall_time"])
+            if refused:
+                raise UserError(f"--resume: no usable checkpoint in {self.out}: " + "; ".join(refused))
+            # stopped before its first checkpoint: the run starts again from epoch 0
         self.metrics.truncate_after(self.epoch)
 
+    def _apply(self, state: dict, path: Path) -> None:
+        try:
+            diff = _config_changes(self.cfg.to_dict(), dict(state["config"]))
+            if diff:
+                raise UserError(f"checkpoint {path} belongs to a run with another config ({diff})")
+            self.agent.load_training_state(_owned(state["agent"]))
+            self.buffer.load_state_dict(state["buffer"])
+            self.rng.bit_generator.state = _rng_state_from(state["numpy_rng"])
+            torch.set_rng_state(state["torch_rng"])
+            cuda_rng = state.get("cuda_rng")
+            if cuda_rng and torch.cuda.is_available() and len(cuda_rng) == torch.cuda.device_count():
+                torch.cuda.set_rng_state_all(cuda_rng)
+            self.epoch, self.env_steps, self.wall_time = int(state["epoch"]), int(state["env_steps"]), float(state["wall_time"])
+        except (KeyError, IndexError, TypeError, ValueError, RuntimeError) as exc:
+            raise UserError(f"checkpoint {path} does not fit this run ({type(exc).__name__}: "
+                            f"{str(exc).splitlines()[0][:160] if str(exc) else ''})") from None
+
     def save_checkpoint(self) -> Path:
+        """ckpt_<epoch>.pt, written atomically; refused (NonFiniteError) if any weight is not finite."""
+        check_finite_weights(self.agent, self.env_steps)
         path = self.out / f"ckpt_{self.epoch}.pt"
-        ckpt.save_checkpoint(path, {
+        payload = {
             "agent": self.agent.training_state(), "buffer": self.buffer.state_dict(),
             "numpy_rng": _rng_state_to(self.rng.bit_generator.state), "torch_rng": torch.get_rng_state(),
             "epoch": self.epoch, "env_steps": self.env_steps, "wall_time": self.wall_time, "config": self.cfg.to_dict(),
-        })
-        ckpt.rotate(self.out, self.cfg.keep_checkpoints)
+        }
+        if self.device.type == "cuda":
+            payload["cuda_rng"] = torch.cuda.get_rng_state_all()
+        with _writing(path):
+            ckpt.save_checkpoint(path, payload)
+            ckpt.rotate(self.out, self.cfg.keep_checkpoints)
         return path
+
+    def close(self) -> None:
+        self.env.close()
+        if self.eval_env is not None:
+            self.eval_env.close()
 
     # ---------------------------------------------------------------- collection and evaluation
     def collect_epoch(self) -> None:
         n = self.cfg.num_envs
         z = self.agent.sample_skills(n, self.rng)
         obs, _ = self.env.reset(seed=_episode_seed(self.cfg.seed, self.epoch))
+        check_finite_array("observation", obs, self.env_steps)
         traj = np.empty((n, self.T + 1, *obs.shape[1:]), dtype=self.buffer.obs_dtype)
         actions = np.empty((n, self.T, self.env.single_action_space.shape[0]), dtype=np.float32)
         traj[:, 0] = obs
         for t in range(self.T):
             a = self.agent.act(obs, z)
+            check_finite_array("action", a, self.env_steps + n * t)
             obs, _ = self.env.step(a)
+            check_finite_array("observation", obs, self.env_steps + n * (t + 1))
             traj[:, t + 1] = obs
             actions[:, t] = a
-        if traj.dtype != np.uint8 and not np.isfinite(traj).all():
-            raise NonFiniteError(f"non-finite observation at env step {self.env_steps + n * self.T}")
         self.buffer.add_episodes(traj, actions, z)
         self.env_steps += n * self.T
 
@@ -245,7 +346,8 @@ class Trainer:
             self.eval_env = make_vector(self.cfg.env, len(z), seed=seed)
         obs, info = self.eval_env.reset(seed=seed)
         xy = [info["xy"]]
-        for _ in range(self.T):
+        for t in range(self.T):
+            check_finite_array("evaluation observation", obs, self.env_steps, detail=f"evaluation step {t}")
             obs, info = self.eval_env.step(self.agent.act(obs, z, deterministic=deterministic))
             xy.append(info["xy"])
         return np.stack(xy, axis=1)  # (skills, T+1, 2)
@@ -253,22 +355,26 @@ class Trainer:
     def evaluate(self) -> dict:
         z = self.evaluation_skills()
         xy = self.rollout(z, seed=20_000 + self.cfg.seed)
-        region = getattr(make(self.cfg.env).unwrapped, "coverage_region", None)
+        region = self.coverage_region
         out = {"coverage": coverage(xy), "coverage_frac": region_coverage(xy, region) if region is not None else None}
         from gisd.evaluation.plots import plot_skills
 
-        plot_skills(xy, z, self.out / "skills.png", title=f"{self.cfg.algo} on {self.cfg.env}, {self.env_steps:,} env steps",
-                    region=region)
+        with _writing(self.out / "skills.png"):
+            plot_skills(xy, z, self.out / "skills.png", title=f"{self.cfg.algo} on {self.cfg.env}, {self.env_steps:,} env steps",
+                        region=region)
         return out
 
     # ---------------------------------------------------------------- the loop
     def train(self) -> dict:
+        """Run epochs until `steps`, or until a stop signal (then `stopped_by` is set); returns the last row."""
         cfg = self.cfg
         steps_per_epoch = cfg.num_envs * self.T
         total_epochs = math.ceil(cfg.steps / steps_per_epoch)
         from torch.utils.tensorboard import SummaryWriter
 
-        writer = SummaryWriter(str(self.out / "tb"), purge_step=self.env_steps or None)
+        # a resumed run drops the events logged after its checkpoint (the rows it is about to redo)
+        with _writing(self.out / "tb"):
+            writer = SummaryWriter(str(self.out / "tb"), purge_step=self.env_steps + 1 if self.resume else None)
         bar = _progress(cfg, total_epochs * steps_per_epoch, self.env_steps)
         last = {}
         try:
@@ -277,6 +383,7 @@ class Trainer:
                     t0 = time.perf_counter()
                     self.collect_epoch()
                     stats = self.update_epoch()
+                    check_finite_weights(self.agent, self.env_steps)
                     self.epoch += 1
                     row = {"epoch": self.epoch, "env_steps": self.env_steps, **stats}
                     if self.epoch % cfg.eval_every == 0 or self.epoch == total_epochs:
@@ -286,22 +393,30 @@ class Trainer:
                     row.update(sps=round(steps_per_epoch / dt, 1), wall_time=round(self.wall_time, 2))
                     check_finite({k: v for k, v in row.items() if isinstance(v, float)}, self.env_steps)
                     self.metrics.append(row)
-                    for k, v in row.items():
-                        if isinstance(v, (int, float)) and k not in ("epoch", "env_steps"):
-                            writer.add_scalar(k, v, self.env_steps)
+                    with _writing(self.out / "tb"):
+                        for k, v in row.items():
+                            if isinstance(v, (int, float)) and k not in ("epoch", "env_steps"):
+                                writer.add_scalar(k, v, self.env_steps)
                     last = row
                     if bar is not None:
                         bar.update(steps_per_epoch)
                         bar.set_postfix(sps=row["sps"], coverage=row.get("coverage", last.get("coverage")))
                     if self.epoch % cfg.checkpoint_every == 0 or self.epoch == total_epochs or sig["stop"]:
+                        with _writing(self.out / "tb"):
+                            writer.flush()  # the events up to the checkpoint survive a kill
                         self.save_checkpoint()
                     if sig["stop"]:
-                        print(f"stopped by {sig['stop']} at epoch {self.epoch}; resume with --resume", flush=True)
+                        self.stopped_by = sig["stop"]
                         break
+        except BaseException:
+            with suppress(OSError):  # the error on its way out is the one to report
+                writer.close()
+            raise
         finally:
-            writer.close()
             if bar is not None:
                 bar.close()
+        with _writing(self.out / "tb"):
+            writer.close()
         return last
 
     def update_epoch(self) -> dict:
@@ -313,7 +428,63 @@ class Trainer:
             out = self.agent.update({k: self.agent._tensor(v) for k, v in batch.items()})
             for k, v in out.items():
                 acc.setdefault(k, []).append(v)
-        return {k: float(torch.stack(v).mean()) for k, v in acc.items()}
+        series = {k: torch.stack(v) for k, v in acc.items()}
+        stats = {k: float(v.mean()) for k, v in series.items()}
+        bad = [k for k, v in stats.items() if not math.isfinite(v)]
+        if bad:  # name the first update that went wrong and what it broke (found only now: no device sync per update)
+            first = min(int((~torch.isfinite(series[k])).nonzero()[0]) for k in bad)
+            names = [k for k in bad if not math.isfinite(float(series[k][first]))]
+            raise NonFiniteError(f"non-finite {', '.join(names)} at env step {self.env_steps} "
+                                 f"(update {first + 1} of {self.cfg.grad_steps} in epoch {self.epoch + 1})")
+        return stats
+
+
+def check_finite_array(name: str, x: np.ndarray, step: int, detail: str = "") -> None:
+    """NonFiniteError naming `name`, the env step and the first environment with a NaN or infinite entry."""
+    if x.dtype == np.uint8 or np.isfinite(x).all():
+        return
+    env = int(np.flatnonzero(~np.isfinite(x.reshape(len(x), -1)).all(axis=1))[0])
+    where = f"environment {env}" + (f", {detail}" if detail else "")
+    raise NonFiniteError(f"non-finite {name} at env step {step} ({where})")
+
+
+def check_finite_weights(agent: torch.nn.Module, step: int) -> None:
+    """NonFiniteError naming the first parameter or buffer of `agent` that holds a NaN or infinite entry."""
+    tensors = [(n, t) for n, t in agent.state_dict().items() if t.is_floating_point()]
+    if all(bool(torch.isfinite(t).all()) for _, t in tensors):
+        return
+    name = next(n for n, t in tensors if not bool(torch.isfinite(t).all()))
+    raise NonFiniteError(f"non-finite weights ({name}) after the updates at env step {step}")
+
+
+def check_seed(seed: int) -> None:
+    if not 0 <= seed < 2**32:
+        raise UserError(f"seed must be in [0, 2**32), got {seed}")
+
+
+def _config_changes(mine: dict, theirs: dict) -> str:
+    """The fields (other than RESUMABLE_CHANGES) where two configs differ, as text; empty when they agree."""
+    diff = sorted(k for k in mine if k not in RESUMABLE_CHANGES and mine[k] != theirs.get(k))
+    return ", ".join(f"{k}: {theirs.get(k)!r} there, {mine[k]!r} here" for k in diff[:4])
+
+
+def _owned(state):
+    """A copy of a loaded state whose tensors no longer map the checkpoint file (rotation deletes it)."""
+    if isinstance(state, torch.Tensor):
+        return state.clone()
+    if isinstance(state, dict):
+        return {k: _owned(v) for k, v in state.items()}
+    if isinstance(state, (list, tuple)):
+        return type(state)(_owned(v) for v in state)
+    return state
+
+
+def _coverage_region(env: str):
+    template = make(env)
+    try:
+        return getattr(template.unwrapped, "coverage_region", None)
+    finally:
+        template.close()
 
 
 def _episode_seed(seed: int, epoch: int) -> int:
