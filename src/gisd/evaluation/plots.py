@@ -32,7 +32,7 @@ def save_figure(fig, path: Path) -> None:
 def plot_skills(xy: np.ndarray, z: np.ndarray, path: Path, title: str = "", region=None, walls=None) -> None:
     """xy (skills, T+1, 2): one line per skill, coloured by the skill."""
     fig, ax = plt.subplots(figsize=(5, 5))
-    for w in walls or []:
+    for w in ([] if walls is None else walls):
         (x0, x1, y0, y1) = w
         ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, color="0.8", zorder=0))
     for traj, c in zip(xy, skill_colours(z)):
