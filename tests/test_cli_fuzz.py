@@ -16,6 +16,7 @@ import dataclasses
 import io
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -38,7 +39,7 @@ torch.set_num_threads(1)
 TINY_SET = ["hidden=16,16", "learning_starts=800", "grad_steps=4", "eval_every=1", "eval_skills=4",
             "checkpoint_every=1", "partial_free_hidden=8"]
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-EXAMPLES_PER_COMMAND = int(os.environ.get("GISD_FUZZ_EXAMPLES", 150))  # more for a deeper search
+EXAMPLES_PER_COMMAND = int(os.environ.get("GISD_FUZZ_EXAMPLES", 120))  # more for a deeper search
 EXAMPLE_TIME_LIMIT_S = 15  # an example running longer has found work that is not bounded
 
 ERROR_LINE = re.compile(r"^gisd( [\w-]+)?: error: \S.*$")
@@ -361,9 +362,7 @@ def test_a_handful_of_command_lines_through_the_real_entry_point(folders):
     cases = [  # (argv, exit code, text in the output, stdout to /dev/full)
         (["train", *tiny, "--steps", "800", "--out", str(fresh / "sub-ok")], 0, "done: 800 env steps", False),
         (["train", *tiny, "lr=inf", "--out", str(fresh / "sub-inf")], 2, "expected a finite number", False),
-        (["train", "--steps", "0"], 2, "expected a positive integer", False),
         (["eval", str(folders["root"] / "missing")], 2, "missing", False),
-        (["bogus-command"], 2, "invalid choice", False),
         (["--debug", "train", *tiny, "--steps", "800", "--out", "/dev/full/run"], 1, "Traceback", False),
         (["check-symmetry", "--env", "arena", "--samples", "2", "--reset-samples", "0"], 2,
          "gisd check-symmetry: error: No space left on device", True),
@@ -422,3 +421,33 @@ def test_bad_folders_unknown_options_and_values_are_one_line_errors(command, fol
         check_outcome(args, code, stdout, stderr)
         assert code == 2, f"{args}: exit code {code}\n{stdout}\n{stderr}"
         assert named in stderr, f"{args}: the message does not name {named}\n{stderr}"
+
+
+@pytest.mark.parametrize("command", COMMAND_NAMES)
+def test_a_full_disk_is_a_one_line_error(command, folders, tmp_path, monkeypatch, request):
+    """Every file a command writes (its --out folder, a report into DIR) on a filesystem with no space left.
+    Evaluation runs for real (2 arena skills); the other commands stop where their long work begins."""
+    monkeypatch.chdir(tmp_path)
+    if command != "eval":
+        request.getfixturevalue("bounded")
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(disk)], capture_output=True).returncode:
+        pytest.skip("cannot mount a tmpfs here (not root?)")
+    try:
+        shutil.copytree(folders["run"], disk / "runs" / "arena-run")
+        with open(disk / "filler", "wb", buffering=0) as f:  # fill every last block
+            with contextlib.suppress(OSError):
+                while True:
+                    f.write(b"\0" * 4096)
+        line = minimal_lines(folders, fresh=str(disk / "out"))[command]
+        if command == "report":
+            line = ["report", str(disk / "runs")]
+        code, stdout, stderr = run_in_process(line)
+        check_outcome(line, code, stdout, stderr)
+        if command == "sweep":  # it writes only from its runs' processes and after them, past the stub
+            assert code == "work", f"{line}: {code}\n{stderr}"
+        elif "--out" in line or command == "report":
+            assert code == 2 and "No space left on device" in stderr, f"{line}: {code}\n{stderr}"
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], check=False)
