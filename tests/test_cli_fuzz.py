@@ -2,10 +2,11 @@
 
 A hypothesis test draws command lines for each command in `gisd.commands.COMMANDS` from its real options
 (names, choices and typed values read off its parser) mixed with garbage, and runs them in-process. So
-that no example starts minutes of work, the entry point of each command's long work (training, rollouts,
-a sweep's runs) is replaced by one that stops the example as accepted: everything before it (parsing,
-config checks, building environments, networks and the replay buffer, creating folders) runs for real.
-A few command lines run in a subprocess through the real entry point, training included.
+that no example starts minutes of work, the entry point of each command's long work (training epochs,
+rollouts, a sweep's runs) is replaced by one that stops the example as accepted (`LONG_WORK`):
+everything before it (parsing, config checks, building environments, networks and the replay buffer,
+creating folders) runs for real, and so do the first training epoch in the arena and a symmetry check
+of a few arena samples. A few command lines run in a subprocess through the real entry point.
 """
 
 from __future__ import annotations
