@@ -56,11 +56,12 @@ class SkillAgent(torch.nn.Module):
         z = rng.standard_normal((n, self.skill_dim))
         return (z / np.linalg.norm(z, axis=-1, keepdims=True)).astype(np.float32)
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def act(self, obs: np.ndarray, z: np.ndarray, deterministic: bool = False) -> np.ndarray:
+        """a = tanh(μ + σ ε), or tanh(μ) when deterministic (no log-probability: acting needs none)."""
         mean, log_std = self.actor(self._tensor(obs), self._tensor(z))
-        action, _ = tanh_gaussian_sample(mean, log_std, deterministic=deterministic)
-        return action.cpu().numpy()
+        u = mean if deterministic else mean + log_std.exp() * torch.randn_like(mean)
+        return torch.tanh(u).cpu().numpy()
 
     @torch.no_grad()
     def encode(self, obs: np.ndarray) -> np.ndarray:
@@ -82,7 +83,7 @@ class SkillAgent(torch.nn.Module):
         obs, next_obs, action, z = batch["obs"], batch["next_obs"], batch["action"], batch["skill"]
 
         # 1. φ: maximise E[r + λ·penalty]
-        phi_s, phi_next = self.phi(obs), self.phi(next_obs)
+        phi_s, phi_next = self.phi_pair(obs, next_obs)
         reward = losses.skill_reward(phi_s, phi_next, z)
         penalty = losses.constraint_penalty(phi_s, phi_next, self.dual_slack, self.constraint)
         dual_lam = self.log_dual_lam.exp()
@@ -95,7 +96,7 @@ class SkillAgent(torch.nn.Module):
 
         # 3. twin critics on the reward of the updated φ
         with torch.no_grad():
-            r = losses.skill_reward(self.phi(obs), self.phi(next_obs), z)
+            r = losses.skill_reward(*self.phi_pair(obs, next_obs), z)
             alpha = self.log_alpha.exp()
             next_mean, next_log_std = self.actor(next_obs, z)
             next_action, next_log_prob = tanh_gaussian_sample(next_mean, next_log_std)
@@ -127,6 +128,11 @@ class SkillAgent(torch.nn.Module):
             "reward": r.mean(), "dual_lam": dual_lam.detach(), "alpha": alpha,
             "phi_step": ((phi_next - phi_s) ** 2).sum(-1).sqrt().mean().detach(), "entropy": -log_prob.mean().detach(),
         }
+
+    def phi_pair(self, obs, next_obs):
+        """φ(s), φ(s′) in one forward pass (one weight assembly, one larger matmul)."""
+        both = self.phi(torch.cat([obs, next_obs]))
+        return both[: len(obs)], both[len(obs):]
 
     def min_q(self, obs, z, a):
         return torch.min(self.critic1(obs, z, a), self.critic2(obs, z, a))

@@ -319,6 +319,20 @@ class Trainer:
             self.eval_env.close()
 
     # ---------------------------------------------------------------- collection and evaluation
+    @contextmanager
+    def inference_threads(self):
+        """One torch thread while acting on a CPU: a small-batch forward gains nothing from more, and extra
+        threads contend with the simulator's (measured: 0.9 ms per batched call with one, 17 ms with two)."""
+        if self.device.type != "cpu":
+            yield
+            return
+        before = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            yield
+        finally:
+            torch.set_num_threads(before)
+
     def collect_epoch(self) -> None:
         n = self.cfg.num_envs
         z = self.agent.sample_skills(n, self.rng)
@@ -327,13 +341,14 @@ class Trainer:
         traj = np.empty((n, self.T + 1, *obs.shape[1:]), dtype=self.buffer.obs_dtype)
         actions = np.empty((n, self.T, self.env.single_action_space.shape[0]), dtype=np.float32)
         traj[:, 0] = obs
-        for t in range(self.T):
-            a = self.agent.act(obs, z)
-            check_finite_array("action", a, self.env_steps + n * t)
-            obs, _ = self.env.step(a)
-            check_finite_array("observation", obs, self.env_steps + n * (t + 1))
-            traj[:, t + 1] = obs
-            actions[:, t] = a
+        with self.inference_threads():
+            for t in range(self.T):
+                a = self.agent.act(obs, z)
+                check_finite_array("action", a, self.env_steps + n * t)
+                obs, _ = self.env.step(a)
+                check_finite_array("observation", obs, self.env_steps + n * (t + 1))
+                traj[:, t + 1] = obs
+                actions[:, t] = a
         self.buffer.add_episodes(traj, actions, z)
         self.env_steps += n * self.T
 
@@ -346,10 +361,11 @@ class Trainer:
             self.eval_env = make_vector(self.cfg.env, len(z), seed=seed)
         obs, info = self.eval_env.reset(seed=seed)
         xy = [info["xy"]]
-        for t in range(self.T):
-            check_finite_array("evaluation observation", obs, self.env_steps, detail=f"evaluation step {t}")
-            obs, info = self.eval_env.step(self.agent.act(obs, z, deterministic=deterministic))
-            xy.append(info["xy"])
+        with self.inference_threads():
+            for t in range(self.T):
+                check_finite_array("evaluation observation", obs, self.env_steps, detail=f"evaluation step {t}")
+                obs, info = self.eval_env.step(self.agent.act(obs, z, deterministic=deterministic))
+                xy.append(info["xy"])
         return np.stack(xy, axis=1)  # (skills, T+1, 2)
 
     def evaluate(self) -> dict:
