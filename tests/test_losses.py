@@ -17,7 +17,7 @@ def dual_after_steps(step_size: float, steps: int = 50, slack: float = 1e-3, red
         opt.zero_grad()
         losses.dual_loss(log_lam, penalty).backward()
         opt.step()
-    return float(log_lam.exp())
+    return float(log_lam.detach().exp())
 
 
 def test_dual_variable_rises_while_the_constraint_is_violated():
