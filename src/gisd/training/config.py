@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -92,9 +93,19 @@ class Config:
             widths = getattr(self, name)
             if not widths or any(h < 1 for h in widths):
                 raise UserError(f"{name} must be a non-empty list of positive widths, got {widths}")
+        for name in ("lr", "tau", "alpha_init", "dual_lam_init", "dual_slack", "target_entropy_scale", "partial_gate_tolerance"):
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                raise UserError(f"{name} must be a finite number, got {value}")
         for name in ("lr", "tau", "alpha_init", "dual_lam_init"):
             if not getattr(self, name) > 0:
                 raise UserError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.tau > 1:
+            raise UserError(f"tau must be <= 1 (a Polyak rate), got {self.tau}")
+        if self.dual_slack < 0:
+            raise UserError(f"dual_slack must be >= 0, got {self.dual_slack}")
+        if not 0 <= self.seed < 2**32:
+            raise UserError(f"seed must be in [0, 2^32), got {self.seed}")
         if not 0 <= self.discount < 1:
             raise UserError(f"discount must be in [0, 1), got {self.discount}")
 
