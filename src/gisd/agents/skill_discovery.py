@@ -13,12 +13,26 @@ the target critics; the SAC reward is recomputed with the just-updated φ.
 from __future__ import annotations
 
 import copy
+from contextlib import contextmanager
 
 import numpy as np
 import torch
 
 from gisd.agents import losses
 from gisd.nn import tanh_gaussian_sample
+
+
+@contextmanager
+def frozen(*modules):
+    """Parameters that take no gradient inside the block (restored after)."""
+    params = [p for m in modules for p in m.parameters() if p.requires_grad]
+    for p in params:
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p in params:
+            p.requires_grad_(True)
 
 
 class NonFiniteError(RuntimeError):
@@ -105,14 +119,15 @@ class SkillAgent(torch.nn.Module):
         critic_loss = self.critic1.td_loss(obs, z, action, target) + self.critic2.td_loss(obs, z, action, target)
         self._step("critic", critic_loss)
 
-        # 4. actor
-        mean, log_std = self.actor(obs, z)
-        new_action, log_prob = tanh_gaussian_sample(mean, log_std)
-        actor_loss = losses.actor_loss(self.min_q(obs, z, new_action), log_prob, alpha)
-        for m, s in self.actor.extra_policies(obs, z):  # PE-SAC trains each component on its own loss
-            a_k, lp_k = tanh_gaussian_sample(m, s)
-            actor_loss = actor_loss + losses.actor_loss(self.min_q(obs, z, a_k), lp_k, alpha)
-        self._step("actor", actor_loss)
+        # 4. actor (the critics only pass gradients to the action: their own weights need none here)
+        with frozen(self.critic1, self.critic2):
+            mean, log_std = self.actor(obs, z)
+            new_action, log_prob = tanh_gaussian_sample(mean, log_std)
+            actor_loss = losses.actor_loss(self.min_q(obs, z, new_action), log_prob, alpha)
+            for m, s in self.actor.extra_policies(obs, z):  # PE-SAC trains its free actor on its own loss too
+                a_k, lp_k = tanh_gaussian_sample(m, s)
+                actor_loss = actor_loss + losses.actor_loss(self.min_q(obs, z, a_k), lp_k, alpha)
+            self._step("actor", actor_loss)
 
         # 5. α
         alpha_loss = losses.alpha_loss(self.log_alpha, log_prob, self.target_entropy)
