@@ -145,3 +145,14 @@ def test_skills_are_uniform_on_the_sphere():
     z = agent.sample_skills(4000, np.random.default_rng(0))
     np.testing.assert_allclose(np.linalg.norm(z, axis=1), 1.0, atol=1e-6)
     assert np.abs(z.mean(0)).max() < 0.05
+
+
+def test_a_float64_copy_of_the_pe_sac_actor_still_acts():
+    """Evaluations copy the actor to float64; PE-SAC's actor reads the (float32) critic's gate."""
+    import copy
+
+    agent, _ = small_agent(policy="partial")
+    actor64 = copy.deepcopy(agent.actor).double()
+    batch = random_batch(4, 2)
+    mean, log_std = actor64(batch["obs"].double(), batch["skill"].double())
+    assert mean.dtype == torch.float64 and torch.isfinite(mean).all()

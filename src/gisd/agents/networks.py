@@ -174,7 +174,11 @@ class PartialActor(PlainActor):
     def gate(self, x, mean_eq):
         if self._critic_gate is None:
             raise RuntimeError("PartialActor needs the critic's gate: call follow(critic_gate) first")
-        return self._critic_gate[0](x, torch.tanh(mean_eq)).unsqueeze(-1).detach()
+        gate_fn = self._critic_gate[0]
+        # the gate lives in the critic: evaluate it in the critic's precision (a float64 copy of this actor,
+        # as the orbit evaluation makes, still reads the float32 critic's gate)
+        lam = gate_fn(x.float(), torch.tanh(mean_eq).float())
+        return lam.to(x.dtype).unsqueeze(-1).detach()
 
     def forward(self, x):
         m_eq, s_eq = self.equivariant(x)
