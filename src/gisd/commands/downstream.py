@@ -5,7 +5,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from gisd.commands.train import _positive_int, _seed, parse_override
+from gisd.commands.argtypes import positive_int as _positive_int
+from gisd.commands.argtypes import seed as _seed
+from gisd.commands.train import parse_override
 from gisd.errors import UserError
 
 QUADRANT_CHOICES = {"all": 0, "one": 1, "1": 1, "2": 2, "3": 3, "4": 4}

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from gisd.commands.argtypes import positive_int as _positive_int
+from gisd.commands.argtypes import seed as _seed
 from gisd.errors import UserError
 
 
@@ -26,17 +28,6 @@ def register(sub) -> None:
     p.add_argument("--device", default="cpu", help="cpu (default), auto, cuda, cuda:N")
     p.set_defaults(handler=run)
 
-
-def _positive_int(text: str) -> int:
-    from gisd.commands.train import _positive_int as check
-
-    return check(text)
-
-
-def _seed(text: str) -> int:
-    from gisd.commands.train import _seed as check
-
-    return check(text)
 
 
 def run(args) -> int:

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from gisd.commands.argtypes import positive_int as _positive_int
+from gisd.commands.argtypes import seed as _seed
 from gisd.errors import UserError
 
 
@@ -34,29 +36,6 @@ def register(sub) -> None:
                         "needs `pip install 'gisd[ray]'`, gisd on every node and OUT on a filesystem they share")
     p.set_defaults(handler=run)
 
-
-def _positive_int(text: str) -> int:
-    import argparse
-
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
-    return v
-
-
-def _seed(text: str) -> int:
-    import argparse
-
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer seed, got {text!r}") from None
-    if not 0 <= v < 2**32:
-        raise argparse.ArgumentTypeError(f"expected a seed in [0, 2**32), got {v}")
-    return v
 
 
 def run(args) -> int:

@@ -7,6 +7,8 @@ import math
 import sys
 from pathlib import Path
 
+from gisd.commands.argtypes import positive_int as _positive_int
+from gisd.commands.argtypes import seed as _seed
 from gisd.errors import UserError
 
 DEFAULT_PRESET = "arena-gisd"
@@ -32,29 +34,6 @@ def register(sub) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=run)
 
-
-def _positive_int(text: str) -> int:
-    import argparse
-
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
-    return v
-
-
-def _seed(text: str) -> int:
-    import argparse
-
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer seed, got {text!r}") from None
-    if not 0 <= v < 2**32:
-        raise argparse.ArgumentTypeError(f"expected a seed in [0, 2**32), got {v}")
-    return v
 
 
 def _folder(text: str) -> Path:
