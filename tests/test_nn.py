@@ -174,7 +174,7 @@ def test_init_matches_nn_linear_output_scale():
                             (C8.regular_representation() * 128, C8.irrep(1) * 16)]:
         with torch.no_grad():
             y = EquivariantLinear(rep_in, rep_out)(x)
-        assert 0.7 < float(y.std() / ref) < 1.4, (rep_in.name, rep_out.name)
+        assert 0.7 < float(y.detach().std() / ref) < 1.4, (rep_in.name, rep_out.name)
 
 
 def test_size_mismatch_names_both_sizes_and_the_rep():
