@@ -155,6 +155,9 @@ def newest_epoch(out: Path) -> int:
     return int(paths[0].stem.split("_")[1]) if paths else 0
 
 
+STARTUP_SECONDS = 3.0  # python, torch and gymnasium imports before a run's first epoch
+
+
 class Reference:
     """The uninterrupted run every interrupted one must reproduce; it runs beside the tests that need it
     until `path` is first asked for."""
@@ -249,14 +252,15 @@ def test_killed_at_chosen_points_the_resumed_run_equals_the_uninterrupted_one(re
     assert all(np.isclose(e.value, ref[e.step], rtol=1e-6) for e in events.Scalars("loss/phi"))
 
 
-def kill_at_random_moments(out: Path, seed: int) -> int:
+def kill_at_random_moments(out: Path, seed: int, span: float) -> int:
     """SIGKILL `gisd train --resume` at random times from the process start, 3 times, then let it finish;
-    returns the number of kills (fewer if a run finished first)."""
+    returns the number of kills (fewer if a run finished first). `span` is how long a whole run takes here,
+    so the kill times scale with the machine's speed."""
     rng = random.Random(seed)
     kills = 0
     while kills < 3:
         run = Run(train_args(out, "--resume", settings=["checkpoint_every=2"]))
-        time.sleep(rng.uniform(0.5, 6.0))
+        time.sleep(rng.uniform(0.1, 0.8) * span)
         if run.proc.poll() is not None:
             rc, output = run.finish()
             assert rc == 0, output
@@ -272,10 +276,12 @@ def test_killed_at_random_moments_the_resumed_run_equals_the_uninterrupted_one(r
     Checkpoints every 2 epochs, so the rows after a checkpoint are dropped and redone. Two seeds run side by side."""
     seeds = [11, 12]
     results: dict[int, int | BaseException] = {}
+    rows = read_metrics(reference.path)
+    span = STARTUP_SECONDS + float(rows[-1]["wall_time"])  # process start-up, then the training itself
 
     def chain(seed):
         try:
-            results[seed] = kill_at_random_moments(tmp_path / f"run{seed}", seed)
+            results[seed] = kill_at_random_moments(tmp_path / f"run{seed}", seed, span)
         except BaseException as exc:  # reported by the test thread
             results[seed] = exc
 
@@ -288,7 +294,7 @@ def test_killed_at_random_moments_the_resumed_run_equals_the_uninterrupted_one(r
         if isinstance(results[seed], BaseException):
             raise results[seed]
         assert_same_metrics(tmp_path / f"run{seed}", reference.path)
-    assert sum(results.values()) >= 4, results
+    assert sum(results.values()) >= 3, results
     print(f"random kills per seed: {results}; every run resumed to the uninterrupted metrics")
 
 

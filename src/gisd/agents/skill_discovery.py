@@ -39,7 +39,21 @@ class NonFiniteError(RuntimeError):
     """A loss, reward or observation became NaN or infinite."""
 
 
-class SkillAgent(torch.nn.Module):
+class Learner(torch.nn.Module):
+    """Networks with named optimisers (`self.optimizers`), saved and restored together in checkpoints."""
+
+    optimizers: dict[str, torch.optim.Optimizer]
+
+    def training_state(self) -> dict:
+        return {"modules": self.state_dict(), "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()}}
+
+    def load_training_state(self, state: dict) -> None:
+        self.load_state_dict(state["modules"])
+        for k, o in self.optimizers.items():
+            o.load_state_dict(state["optimizers"][k])
+
+
+class SkillAgent(Learner):
     def __init__(self, phi, actor, critic1, critic2, *, action_dim: int, skill_dim: int, lr: float, discount: float,
                  tau: float, alpha_init: float, target_entropy: float, dual_lam_init: float, dual_slack: float,
                  constraint: str, device: torch.device):
@@ -152,14 +166,6 @@ class SkillAgent(torch.nn.Module):
     def min_q(self, obs, z, a):
         return torch.min(self.critic1(obs, z, a), self.critic2(obs, z, a))
 
-    # ---------------------------------------------------------------- checkpoints
-    def training_state(self) -> dict:
-        return {"modules": self.state_dict(), "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()}}
-
-    def load_training_state(self, state: dict) -> None:
-        self.load_state_dict(state["modules"])
-        for k, o in self.optimizers.items():
-            o.load_state_dict(state["optimizers"][k])
 
 
 def check_finite(metrics: dict[str, float], step: int) -> None:

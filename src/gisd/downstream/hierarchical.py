@@ -39,6 +39,7 @@ from torch import nn
 
 from gisd.agents import losses
 from gisd.agents.networks import EquivariantActor, InvariantCritic, PlainActor, PlainCritic
+from gisd.agents.skill_discovery import Learner
 from gisd.envs import make, symmetry_of
 from gisd.envs.ant import OBS_DIM as ANT_OBS_DIM
 from gisd.envs.symmetry import Symmetry
@@ -395,7 +396,7 @@ def act_on_task_obs(symmetry: Symmetry, g, obs):
     return symmetry.act_obs(g, obs)
 
 
-class HighLevelSAC(nn.Module):
+class HighLevelSAC(Learner):
     """SAC on semi-MDP transitions (s, a, R, s'): twin critics, then the actor, then α, then the targets."""
 
     def __init__(self, actor: HighLevelActor, critic1: HighLevelCritic, critic2: HighLevelCritic, *, skill_dim: int,
@@ -452,14 +453,6 @@ class HighLevelSAC(nn.Module):
         losses.polyak_update(self.target2, self.critic2, self.tau)
         return {"loss/critic": critic_loss.detach(), "loss/actor": actor_loss.detach(), "loss/alpha": alpha_loss.detach(),
                 "alpha": alpha, "q": target.mean(), "entropy": -log_prob.mean().detach()}
-
-    def training_state(self) -> dict:
-        return {"modules": self.state_dict(), "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()}}
-
-    def load_training_state(self, state: dict) -> None:
-        self.load_state_dict(state["modules"])
-        for k, o in self.optimizers.items():
-            o.load_state_dict(state["optimizers"][k])
 
 
 # ---------------------------------------------------------------------------------------- the semi-MDP
