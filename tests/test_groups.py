@@ -93,7 +93,6 @@ def test_regular_representation_contains_each_irrep_by_its_dimension():
 def test_ant_observation_decomposition_matches_reference_counts():
     """REFERENCE §3: Ant's 29-d observation is 9 trivial + 8 frequency-1 + 4 sign irreps of C4."""
     C4 = CyclicGroup(4)
-    xy = ([1, 0], [-1, 1])
     s = [1, -1, -1, 1]
     perm, signs = [], []
     # x, y, z, quaternion (w, x, y, z), 4 × (hip, ankle); then vx, vy, vz, wx, wy, wz, 4 × (hip', ankle')

@@ -38,4 +38,13 @@ def make(name: str, **kwargs) -> gym.Env:
     return gym.make(env_id(name), **kwargs)
 
 
-__all__ = ["ENVS", "SymmetricEnv", "Symmetry", "env_id", "make", "symmetry_of"]
+def declared(name: str, attribute: str, default=None):
+    """An attribute an environment declares for evaluation (`coverage_region`, `walls`), or `default`."""
+    env = make(name)
+    try:
+        return getattr(env.unwrapped, attribute, default)
+    finally:
+        env.close()
+
+
+__all__ = ["ENVS", "SymmetricEnv", "Symmetry", "declared", "env_id", "make", "symmetry_of"]

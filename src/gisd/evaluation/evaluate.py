@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from gisd.envs import make
+from gisd.envs import declared, make
 from gisd.envs.vector import make_vector
 from gisd.errors import UserError
 from gisd.evaluation.coverage import coverage, region_coverage
@@ -144,21 +144,8 @@ def coverage_metrics(xy: np.ndarray, region=None) -> dict:
 
 
 def coverage_region(env_name: str):
-    env = make(env_name)
-    try:
-        region = getattr(env.unwrapped, "coverage_region", None)
-    finally:
-        env.close()
+    region = declared(env_name, "coverage_region")
     return None if region is None else tuple(float(v) for v in region)
-
-
-def env_walls(env_name: str):
-    """The (xmin, xmax, ymin, ymax) wall boxes an environment declares for drawing, or None."""
-    env = make(env_name)
-    try:
-        return getattr(env.unwrapped, "walls", None)
-    finally:
-        env.close()
 
 
 def evaluate_run(run_dir, *, skills: int = METRA_SKILLS, seed: int | None = None, env_name: str | None = None,
@@ -201,7 +188,7 @@ def evaluate_run(run_dir, *, skills: int = METRA_SKILLS, seed: int | None = None
         "files": {"skills": "skills.png", "phi": "phi.png"},
     }
     plots.plot_skills(traj["xy"], z, out / "skills.png", title=f"{what}: {result['coverage']} cells", region=region,
-                      walls=env_walls(env_name))
+                      walls=declared(env_name, "walls"))
     plots.plot_phi(traj["phi"], z, out / "phi.png", title=f"φ(s_t) of {skills} skills, {what}")
     if video:
         plots.write_trajectory_video(traj["xy"], z, out / "video.gif", title=what, region=region)

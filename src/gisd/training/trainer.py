@@ -39,7 +39,7 @@ import torch
 
 from gisd.agents.networks import build_networks, orbit_averaged_statistics
 from gisd.agents.skill_discovery import NonFiniteError, SkillAgent, check_finite
-from gisd.envs import make
+from gisd.envs import declared
 from gisd.envs.vector import make_vector
 from gisd.errors import UserError
 from gisd.evaluation.coverage import coverage, region_coverage
@@ -219,7 +219,8 @@ class Trainer:
         pixels = len(obs_shape) == 3
         self.buffer = EpisodeReplayBuffer(cfg.buffer_size, self.T, obs_shape, action_dim, self.agent.skill_dim,
                                           obs_dtype=np.uint8 if pixels else np.float32, frame_stack=3 if pixels else 1)
-        self.coverage_region = _coverage_region(cfg.env)
+        self.coverage_region = declared(cfg.env, "coverage_region")
+        self.walls = declared(cfg.env, "walls")
         self.metrics = MetricsLog(self.out / "metrics.csv")
         self.epoch, self.env_steps, self.wall_time = 0, 0, 0.0
         self.resumed_from: Path | None = None
@@ -377,7 +378,7 @@ class Trainer:
 
         with _writing(self.out / "skills.png"):
             plot_skills(xy, z, self.out / "skills.png", title=f"{self.cfg.algo} on {self.cfg.env}, {self.env_steps:,} env steps",
-                        region=region)
+                        region=region, walls=self.walls)
         return out
 
     # ---------------------------------------------------------------- the loop
@@ -494,13 +495,6 @@ def _owned(state):
         return type(state)(_owned(v) for v in state)
     return state
 
-
-def _coverage_region(env: str):
-    template = make(env)
-    try:
-        return getattr(template.unwrapped, "coverage_region", None)
-    finally:
-        template.close()
 
 
 def _episode_seed(seed: int, epoch: int) -> int:
