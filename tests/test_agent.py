@@ -18,6 +18,7 @@ torch.set_num_threads(1)
 
 
 def small_agent(policy="equivariant", algo="gisd", hidden=(32, 32), **over):
+    torch.manual_seed(0)
     sym = ant_symmetry()
     cfg = preset("ant-gisd").override(algo=algo, policy=policy, hidden=hidden, partial_free_hidden=(16,), **over)
     return build_agent(cfg, (29,), 8, sym, torch.device("cpu")), sym
@@ -38,7 +39,8 @@ def randomise(module, seed=1):
 
 
 def symmetry_errors(agent, sym, batch):
-    """Max over g of |φ(g·s) − ρ(g)φ(s)|, |r(g·s, g·z, g·s′) − r|, |log π(g·a | g·s, g·z) − log π|, |Q(g·…) − Q|."""
+    """Max over g of |φ(g·s) − ρ(g)φ(s)|, |r(g·s, g·z, g·s′) − r|, and, relative to their scale,
+    |log π(g·a | g·s, g·z) − log π| and |Q(g·…) − Q|."""
     space = FourierSpace.from_spec(sym.group, "rot1")
     obs, nxt, a, z = batch["obs"], batch["next_obs"], batch["action"], batch["skill"]
     errs = {"phi": 0.0, "reward": 0.0, "log_prob": 0.0, "critic": 0.0}
@@ -54,8 +56,10 @@ def symmetry_errors(agent, sym, batch):
             errs["phi"] = max(errs["phi"], float((agent.phi(gs) - act(space.representation, g, agent.phi(obs))).abs().max()))
             errs["reward"] = max(errs["reward"], float((losses.skill_reward(agent.phi(gs), agent.phi(gn), gz) - r).abs().max()))
             m2, s2 = agent.actor(gs, gz)
-            errs["log_prob"] = max(errs["log_prob"], float((tanh_gaussian_log_prob(m2, s2, ga) - lp).abs().max()))
-            errs["critic"] = max(errs["critic"], float((agent.critic1(gs, gz, ga) - q).abs().max()))
+            # relative to the values' scale: log-probabilities near the tanh bounds and trained Q-values are large
+            scale_lp, scale_q = max(1.0, float(lp.abs().max())), max(1.0, float(q.abs().max()))
+            errs["log_prob"] = max(errs["log_prob"], float((tanh_gaussian_log_prob(m2, s2, ga) - lp).abs().max()) / scale_lp)
+            errs["critic"] = max(errs["critic"], float((agent.critic1(gs, gz, ga) - q).abs().max()) / scale_q)
     return errs
 
 
