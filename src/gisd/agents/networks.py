@@ -32,6 +32,7 @@ from torch import nn
 
 from gisd.groups import Representation, direct_sum
 from gisd.nn import EquivariantGaussianPolicy, EquivariantMLP, FlipEquivariantCNN, InvariantMLP, PixelEncoder
+from gisd.nn.precision import OutputLinear, no_autocast
 
 
 def mlp(in_dim: int, out_dim: int, hidden: tuple[int, ...], activation=nn.ReLU) -> nn.Sequential:
@@ -39,7 +40,7 @@ def mlp(in_dim: int, out_dim: int, hidden: tuple[int, ...], activation=nn.ReLU) 
     for h in hidden:
         layers += [nn.Linear(d, h), activation()]
         d = h
-    layers.append(nn.Linear(d, out_dim))
+    layers.append(OutputLinear(d, out_dim))  # float32 also under autocast (gisd.nn.precision)
     return nn.Sequential(*layers)
 
 
@@ -145,10 +146,12 @@ class GroupAverage(nn.Module):
             self.register_buffer("m_out", out)
 
     def forward(self, f, x):
-        gx = torch.einsum("gij,bj->gbi", self.m_in, x)
+        with no_autocast(x.device.type):  # the group action is exact; only f may compute in lower precision
+            gx = torch.einsum("gij,bj->gbi", self.m_in, x.to(self.m_in.dtype))
         fx = f(gx.reshape(-1, x.shape[-1])).reshape(self.m_in.shape[0], x.shape[0], -1)
         if not self.invariant:  # ρ(g)⁻¹ = ρ(g)ᵀ
-            fx = torch.einsum("gji,gbj->gbi", self.m_out, fx)
+            with no_autocast(x.device.type):
+                fx = torch.einsum("gji,gbj->gbi", self.m_out, fx.to(self.m_out.dtype))
         return fx.mean(0)
 
 
@@ -236,7 +239,8 @@ class PartialCritic(nn.Module):
         with torch.no_grad():
             d2 = (q_free - self.average(self.free, x).squeeze(-1)) ** 2
             lam_target = gate_target(d2, self.tolerance * target.var() + free_err)
-        gate_loss = nn.functional.binary_cross_entropy(self.gate(x), lam_target)
+        with no_autocast(x.device.type):  # (autocast refuses binary cross-entropy)
+            gate_loss = nn.functional.binary_cross_entropy(self.gate(x), lam_target)
         return self.invariant.td_loss(x, target) + 0.5 * free_err + gate_loss
 
 

@@ -17,6 +17,7 @@ from contextlib import contextmanager
 
 import numpy as np
 import torch
+from torch.autograd.graph import increment_version
 
 from gisd.agents import losses
 from gisd.nn import tanh_gaussian_sample
@@ -35,6 +36,27 @@ def frozen(*modules):
             p.requires_grad_(True)
 
 
+PRECISIONS = ("fp32", "bf16")
+
+
+def make_adam(params, lr: float, device: torch.device) -> torch.optim.Adam:
+    """Adam with the fused kernel where torch has one (CPU, CUDA): one pass over all parameters instead of
+    a loop of small ops per tensor, ~10x faster on 2×1024 networks on CPU. The same update rule.
+
+    The fused kernel writes the parameters without bumping their version counters, which is how an
+    equivariant layer knows its cached weights are stale (`gisd.nn.AssembledModule`): a hook bumps them
+    after every step."""
+    fused = torch.device(device).type in ("cpu", "cuda")
+    opt = torch.optim.Adam(params, lr=lr, fused=fused)
+    if fused:
+        opt.register_step_post_hook(_bump_versions)
+    return opt
+
+
+def _bump_versions(opt: torch.optim.Optimizer, args, kwargs) -> None:
+    increment_version([p for group in opt.param_groups for p in group["params"]])
+
+
 class NonFiniteError(RuntimeError):
     """A loss, reward or observation became NaN or infinite."""
 
@@ -50,14 +72,21 @@ class Learner(torch.nn.Module):
     def load_training_state(self, state: dict) -> None:
         self.load_state_dict(state["modules"])
         for k, o in self.optimizers.items():
+            # the saved hyperparameters come back; the kernel choice (fused, foreach) stays this machine's
+            kernels = [{f: g[f] for f in ("fused", "foreach") if f in g} for g in o.param_groups]
             o.load_state_dict(state["optimizers"][k])
+            for group, kernel in zip(o.param_groups, kernels):
+                group.update(kernel)
 
 
 class SkillAgent(Learner):
     def __init__(self, phi, actor, critic1, critic2, *, action_dim: int, skill_dim: int, lr: float, discount: float,
                  tau: float, alpha_init: float, target_entropy: float, dual_lam_init: float, dual_slack: float,
-                 constraint: str, device: torch.device):
+                 constraint: str, device: torch.device, precision: str = "fp32"):
         super().__init__()
+        if precision not in PRECISIONS:
+            raise ValueError(f"unknown precision {precision!r}; valid: {', '.join(PRECISIONS)}")
+        self.precision = precision
         self.phi, self.actor, self.critic1, self.critic2 = phi, actor, critic1, critic2
         self.target1, self.target2 = copy.deepcopy(critic1), copy.deepcopy(critic2)
         for p in list(self.target1.parameters()) + list(self.target2.parameters()):
@@ -69,7 +98,7 @@ class SkillAgent(Learner):
         self.dual_slack, self.constraint = dual_slack, constraint
         self.to(device)
         self.device = device
-        adam = lambda params: torch.optim.Adam(params, lr=lr)  # noqa: E731
+        adam = lambda params: make_adam(params, lr, device)  # noqa: E731
         self.optimizers = {
             "phi": adam(self.phi.parameters()),
             "dual": adam([self.log_dual_lam]),
@@ -106,8 +135,16 @@ class SkillAgent(Learner):
         loss.backward()
         opt.step()
 
+    def autocast(self):
+        """The update's precision: bf16 autocasts the hidden layers' matmuls (see `gisd.nn.precision`)."""
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16")
+
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         """One gradient step of every component; returns detached scalars for logging."""
+        with self.autocast():
+            return self._update(batch)
+
+    def _update(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         obs, next_obs, action, z = batch["obs"], batch["next_obs"], batch["action"], batch["skill"]
 
         # 1. φ: maximise E[r + λ·penalty]

@@ -27,6 +27,8 @@ def register(sub) -> None:
     p.add_argument("--seed", type=_seed)
     p.add_argument("--out", type=_folder, help="run folder (default runs/PRESET-seedN)")
     p.add_argument("--device", help="auto (default), cpu, cuda, cuda:N")
+    p.add_argument("--precision", choices=["fp32", "bf16"],
+                   help="update-step matmuls: fp32 (default) or bf16 autocast (GPUs, CPUs with AMX/AVX-512 BF16)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its last usable checkpoint (starts it if --out holds no run yet)")
     p.add_argument("--set", dest="overrides", nargs="+", default=[], metavar="KEY=VALUE",
@@ -72,7 +74,7 @@ def resolve_config(args):
     """The preset (or, on --resume without --preset, the run's saved config), then the explicit flags."""
     from gisd.training.config import Config, default_preset_for, preset
 
-    explicit = {k: getattr(args, k) for k in ("env", "algo", "policy", "irreps", "steps", "seed", "device") if getattr(args, k) is not None}
+    explicit = {k: getattr(args, k) for k in ("env", "algo", "policy", "irreps", "steps", "seed", "device", "precision") if getattr(args, k) is not None}
     if args.resume and args.out is None:
         raise UserError("--resume needs --out, the run folder to continue")
     if args.preset:

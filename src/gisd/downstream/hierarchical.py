@@ -39,7 +39,7 @@ from torch import nn
 
 from gisd.agents import losses
 from gisd.agents.networks import EquivariantActor, InvariantCritic, PlainActor, PlainCritic
-from gisd.agents.skill_discovery import Learner
+from gisd.agents.skill_discovery import Learner, make_adam
 from gisd.envs import make, symmetry_of
 from gisd.envs.ant import OBS_DIM as ANT_OBS_DIM
 from gisd.envs.symmetry import Symmetry
@@ -411,9 +411,9 @@ class HighLevelSAC(Learner):
         self.to(device)
         self.device = device
         self.optimizers = {
-            "critic": torch.optim.Adam(list(critic1.parameters()) + list(critic2.parameters()), lr=lr),
-            "actor": torch.optim.Adam(actor.parameters(), lr=lr),
-            "alpha": torch.optim.Adam([self.log_alpha], lr=lr),
+            "critic": make_adam(list(critic1.parameters()) + list(critic2.parameters()), lr, device),
+            "actor": make_adam(actor.parameters(), lr, device),
+            "alpha": make_adam([self.log_alpha], lr, device),
         }
 
     @torch.no_grad()

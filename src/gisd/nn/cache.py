@@ -5,6 +5,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from gisd.nn.precision import no_autocast
+
 
 class AssembledModule(nn.Module):
     """Base for layers whose weights are a function `assemble()` of their own parameters.
@@ -13,7 +15,9 @@ class AssembledModule(nn.Module):
     assembles afresh; any other pass reuses the last assembly while every parameter's version
     counter, storage, dtype and device are unchanged. Optimizer steps, `load_state_dict`, `.to()`
     and in-place updates under `torch.no_grad()` (e.g. `target.lerp_(online, tau)`) bump the version
-    and so invalidate the cache; writes through `.data` do not: call `clear_cache()` after them.
+    and so invalidate the cache; writes through `.data` do not, nor do fused optimiser kernels (torch's
+    `Adam(fused=True)`): call `clear_cache()` after them, or bump the versions with
+    `torch.autograd.graph.increment_version` (as `gisd.agents.skill_discovery.make_adam` does).
     """
 
     def __init__(self):
@@ -27,7 +31,12 @@ class AssembledModule(nn.Module):
         return tuple((p._version, p.data_ptr(), p.dtype, p.device) for p in self.parameters(recurse=False))
 
     def weights(self) -> tuple[torch.Tensor, ...]:
-        """The assembled tensors: fresh (differentiable) when a parameter gradient is needed, else cached."""
+        """The assembled tensors: fresh (differentiable) when a parameter gradient is needed, else cached.
+        Assembly runs in the parameters' precision, also inside an autocast region."""
+        with no_autocast(next(self.parameters(recurse=False)).device.type):
+            return self._weights()
+
+    def _weights(self) -> tuple[torch.Tensor, ...]:
         if torch.is_grad_enabled() and any(p.requires_grad for p in self.parameters(recurse=False)):
             out = self.assemble()
             self._cache = (self._key(), tuple(None if t is None else t.detach() for t in out))

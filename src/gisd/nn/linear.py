@@ -28,6 +28,7 @@ from torch import nn
 
 from gisd.groups import Irrep, Representation
 from gisd.nn.cache import AssembledModule
+from gisd.nn.precision import no_autocast
 
 _QUARTER_TURN = np.array([[0.0, -1.0], [1.0, 0.0]])
 
@@ -165,9 +166,11 @@ class EquivariantLinear(AssembledModule):
     :param rep_in: ρ_in, the representation of the input (its size is the input width).
     :param rep_out: ρ_out, the representation of the output.
     :param bias: whether to add an invariant bias.
+    :param full_precision: compute in float32 even inside an autocast region (a network's output layer,
+        see `gisd.nn.precision`).
     """
 
-    def __init__(self, rep_in: Representation, rep_out: Representation, bias: bool = True):
+    def __init__(self, rep_in: Representation, rep_out: Representation, bias: bool = True, full_precision: bool = False):
         super().__init__()
         if rep_in.group != rep_out.group:
             raise ValueError(
@@ -176,6 +179,7 @@ class EquivariantLinear(AssembledModule):
             )
         self.rep_in, self.rep_out = rep_in, rep_out
         self.in_features, self.out_features = rep_in.size, rep_out.size
+        self.full_precision = full_precision
         G = rep_in.group
         self.signed_permutation = rep_in.is_signed_permutation and rep_out.is_signed_permutation
         if self.signed_permutation:
@@ -257,6 +261,9 @@ class EquivariantLinear(AssembledModule):
                 f"got a last axis of size {x.shape[-1]}"
             )
         W, b = self.weights()
+        if self.full_precision and torch.is_autocast_enabled(x.device.type):
+            with no_autocast(x.device.type):
+                return F.linear(x.to(W.dtype), W, b)
         return F.linear(x, W, b)
 
     def extra_repr(self) -> str:

@@ -15,6 +15,7 @@ from torch import nn
 
 from gisd.groups import PlanarGroup, Representation, regular_representation
 from gisd.nn.linear import EquivariantLinear
+from gisd.nn.precision import OutputLinear
 
 Hidden = Sequence["int | Representation"]
 
@@ -62,7 +63,7 @@ class EquivariantMLP(nn.Module):
             raise ValueError(f"EquivariantMLP: rep_in is a representation of {rep_in.group.name}, rep_out of {rep_out.group.name}")
         self.rep_in, self.rep_out = rep_in, rep_out
         layers, last = _trunk(rep_in, hidden, activation)
-        self.layers = nn.Sequential(*layers, EquivariantLinear(last, rep_out))
+        self.layers = nn.Sequential(*layers, EquivariantLinear(last, rep_out, full_precision=True))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.layers(x)
@@ -111,9 +112,9 @@ class InvariantMLP(nn.Module):
         self.rep_in, self.out_dim = rep_in, out_dim
         layers, last = _trunk(rep_in, hidden, activation)
         if layers:
-            layers += [GroupPooling(last), nn.Linear(last.size // rep_in.group.order, out_dim)]
+            layers += [GroupPooling(last), OutputLinear(last.size // rep_in.group.order, out_dim)]
         else:
-            layers = [EquivariantLinear(rep_in, rep_in.group.trivial_representation() * out_dim)]
+            layers = [EquivariantLinear(rep_in, rep_in.group.trivial_representation() * out_dim, full_precision=True)]
         self.layers = nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

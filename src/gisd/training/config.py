@@ -33,6 +33,10 @@ class Config:
     seed: int = 0
     device: str = "auto"
     """`auto` (CUDA when present), `cpu`, `cuda`, `cuda:1`, …"""
+    precision: str = "fp32"
+    """Update-step matmuls: `fp32`, or `bf16` (autocast; output layers, losses and weights stay float32).
+    bf16 pays off on GPUs and on CPUs with AMX or AVX-512 BF16 (3.5x on a 2×1024 step here); elsewhere it
+    is slower. Acting and evaluation always run in float32."""
 
     # collection: 8 trajectories of one episode each, then `grad_steps` updates (METRA: 1,600 steps : 50 updates)
     num_envs: int = 8
@@ -82,6 +86,8 @@ class Config:
             raise UserError(f"unknown policy {self.policy!r}; valid: equivariant, partial, plain")
         if self.constraint not in ("mean", "sum"):
             raise UserError(f"unknown constraint {self.constraint!r}; valid: mean, sum")
+        if self.precision not in ("fp32", "bf16"):
+            raise UserError(f"unknown precision {self.precision!r}; valid: fp32, bf16")
         if self.normalize_obs not in ("none", "preset", "orbit"):
             raise UserError(f"unknown normalize_obs {self.normalize_obs!r}; valid: none, preset, orbit")
         for name in ("steps", "num_envs", "grad_steps", "batch_size", "buffer_size", "skill_dim", "eval_every", "eval_skills", "checkpoint_every", "keep_checkpoints"):

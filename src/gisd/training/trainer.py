@@ -52,8 +52,8 @@ METRIC_FIELDS = ["epoch", "env_steps", "coverage", "coverage_frac", "sps", "wall
                  "loss/critic", "loss/actor", "loss/alpha", "reward", "dual_lam", "alpha", "phi_step", "entropy"]
 
 
-# fields a resumed run may change: train longer, on another device, with or without a progress bar
-RESUMABLE_CHANGES = ("steps", "device", "progress")
+# fields a resumed run may change: train longer, on another device or in another precision, with or without a progress bar
+RESUMABLE_CHANGES = ("steps", "device", "precision", "progress")
 # what a stop signal makes the run exit with (the shell's 128 + signal number)
 STOP_EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
 
@@ -111,7 +111,8 @@ def build_agent(cfg: Config, obs_shape, action_dim: int, symmetry, device: torch
         free_hidden=tuple(cfg.partial_free_hidden), gate_tolerance=cfg.partial_gate_tolerance)
     return SkillAgent(phi, actor, c1, c2, action_dim=action_dim, skill_dim=skill_dim, lr=cfg.lr, discount=cfg.discount,
                       tau=cfg.tau, alpha_init=cfg.alpha_init, target_entropy=-cfg.target_entropy_scale * action_dim,
-                      dual_lam_init=cfg.dual_lam_init, dual_slack=cfg.dual_slack, constraint=cfg.constraint, device=device)
+                      dual_lam_init=cfg.dual_lam_init, dual_slack=cfg.dual_slack, constraint=cfg.constraint, device=device,
+                      precision=cfg.precision)
 
 
 class MetricsLog:

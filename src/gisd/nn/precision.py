@@ -1,0 +1,35 @@
+"""Mixed precision: the wide hidden matmuls may run in bfloat16, everything a loss reads stays float32.
+
+Inside a `torch.autocast(..., dtype=torch.bfloat16)` region (`SkillAgent(precision="bf16")`) linear and
+convolution layers compute in bfloat16. bfloat16 keeps 8 significant bits, too few for what the losses
+difference and regress: φ(s′) − φ(s) between two encodings of similar size, and Q-values against Bellman
+targets. So a network's output layer (`OutputLinear`, or `EquivariantLinear(full_precision=True)`) always
+computes in float32 from a float32 copy of its input, and weight assembly (`AssembledModule.weights`) and
+group averaging never autocast. The layers' parameters, the optimiser state and the losses are float32
+throughout; an equivariant layer's weight is tied exactly, so rounding it to bfloat16 keeps it equivariant.
+"""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+
+@contextmanager
+def no_autocast(device_type: str):
+    """Leave any autocast region of `device_type` for the duration of the block."""
+    with torch.autocast(device_type, enabled=False):
+        yield
+
+
+class OutputLinear(nn.Linear):
+    """nn.Linear that computes in its parameters' precision even inside autocast (a network's output layer)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not torch.is_autocast_enabled(x.device.type):
+            return F.linear(x, self.weight, self.bias)
+        with no_autocast(x.device.type):
+            return F.linear(x.to(self.weight.dtype), self.weight, self.bias)

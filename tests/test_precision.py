@@ -1,0 +1,161 @@
+"""Mixed precision (`precision="bf16"`) and the optimiser kernels.
+
+Under bfloat16 autocast the hidden matmuls compute in bf16 while every network output, weight assembly,
+group average and loss stays float32; equivariance stays exact because it lives in the weights' ties.
+"""
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from gisd.agents.networks import GroupAverage, mlp
+from gisd.agents.skill_discovery import make_adam
+from gisd.errors import UserError
+from gisd.groups import CyclicGroup, regular_representation
+from gisd.nn import EquivariantGaussianPolicy, EquivariantLinear, EquivariantMLP, InvariantMLP
+from gisd.training.config import Config
+
+from test_agent import random_batch, small_agent, symmetry_errors
+
+torch.set_num_threads(1)
+BF16 = dict(device_type="cpu", dtype=torch.bfloat16)
+
+
+def c4_networks():
+    torch.manual_seed(0)
+    G = CyclicGroup(4)
+    reg, rot = regular_representation(G), G.irreps()[-1]
+    rep_in = reg * 2
+    return {
+        "mlp": (mlp(8, 3, (64, 64)), 8),
+        "equivariant_mlp": (EquivariantMLP(rep_in, reg + rot, hidden=(64, 64)), 8),
+        "invariant_mlp": (InvariantMLP(rep_in, 1, hidden=(64, 64)), 8),
+        "policy": (EquivariantGaussianPolicy(rep_in, reg, hidden=(64, 64)), 8),
+    }
+
+
+@pytest.mark.parametrize("name", ["mlp", "equivariant_mlp", "invariant_mlp", "policy"])
+def test_outputs_are_float32_while_hidden_layers_compute_in_bf16(name):
+    net, d = c4_networks()[name]
+    x = torch.randn(32, d)
+    with torch.no_grad():
+        ref = net(x)
+        with torch.autocast(**BF16):
+            out = net(x)
+    ref, out = (ref, out) if isinstance(ref, tuple) else ((ref,), (out,))
+    for r, o in zip(ref, out):
+        assert o.dtype == torch.float32
+        # the hidden layers did run in bf16: the result moved, by about bf16's resolution and no more
+        rel = float((o - r).abs().max() / r.abs().max().detach())
+        assert 1e-6 < rel < 5e-2, rel
+
+
+def test_weight_assembly_ignores_autocast():
+    """A rotation by 60° is no signed permutation: W = Q_out (S ⊙ θ[I]) Q_inᵀ has real matmuls in it."""
+    G = CyclicGroup(6)
+    rot = G.irreps()[1]
+    layer = EquivariantLinear(regular_representation(G) * 2, rot * 3)
+    assert not layer.signed_permutation
+    w_ref = layer.assemble()[0]
+    layer.clear_cache()
+    with torch.autocast(**BF16):
+        w = layer.weight
+    assert w.dtype == torch.float32 and torch.equal(w, w_ref)
+
+
+def test_group_average_applies_the_group_exactly_under_autocast():
+    G = CyclicGroup(4)
+    avg = GroupAverage(regular_representation(G) * 2, None)
+    seen = []
+    x = torch.randn(5, 8)
+    with torch.autocast(**BF16):
+        avg(lambda gx: seen.append(gx) or gx.sum(-1, keepdim=True), x)
+    gx = seen[0].view(4, 5, 8)
+    assert gx.dtype == torch.float32
+    for k, g in enumerate(G):
+        assert torch.equal(gx[k], x @ torch.as_tensor((regular_representation(G) * 2)(g), dtype=torch.float32).T)
+
+
+@pytest.mark.parametrize("policy", ["equivariant", "partial"])
+def test_bf16_training_keeps_the_networks_exactly_symmetric(policy):
+    agent, sym = small_agent(policy=policy, precision="bf16")
+    assert agent.precision == "bf16"
+    for i in range(5):
+        out = agent.update(random_batch(64, 2, seed=i))
+    assert all(torch.isfinite(v) for v in out.values())
+    errs = symmetry_errors(agent, sym, random_batch(32, 2, seed=99))
+    assert errs["phi"] < 1e-5 and errs["reward"] < 1e-5
+    if policy == "equivariant":
+        assert errs["log_prob"] < 1e-4 and errs["critic"] < 1e-4
+
+
+def test_bf16_update_follows_the_fp32_update_closely():
+    batches = [random_batch(64, 2, seed=i) for i in range(3)]
+    runs = {}
+    for precision in ("fp32", "bf16"):
+        agent, _ = small_agent(precision=precision, hidden=(64, 64))
+        runs[precision] = [agent.update(b) for b in batches][-1]
+    for k in ("loss/phi", "loss/critic", "reward", "phi_step", "dual_lam"):
+        a, b = float(runs["fp32"][k]), float(runs["bf16"][k])
+        assert abs(a - b) <= 0.05 * abs(a) + 1e-3, (k, a, b)
+    # and it is not the same computation (bf16 really ran)
+    assert any(float(runs["fp32"][k]) != float(runs["bf16"][k]) for k in ("loss/critic", "loss/actor"))
+
+
+def test_unknown_precision_is_refused():
+    with pytest.raises(UserError, match="precision 'fp16'"):
+        Config(precision="fp16").validate()
+    with pytest.raises(ValueError, match="unknown precision"):
+        small_agent(precision="half")
+
+
+def test_adam_is_fused_on_cpu_and_stays_fused_after_loading_an_unfused_state():
+    agent, _ = small_agent()
+    assert all(g["fused"] for o in agent.optimizers.values() for g in o.param_groups)
+    agent.update(random_batch(32, 2))
+    state = copy.deepcopy(agent.training_state())  # as a checkpoint round trip gives it
+    for o in state["optimizers"].values():  # a checkpoint written with the per-tensor loop
+        for g in o["param_groups"]:
+            g["fused"], g["foreach"] = None, None
+    other, _ = small_agent()
+    other.load_training_state(state)
+    assert all(g["fused"] for o in other.optimizers.values() for g in o.param_groups)
+    b = random_batch(32, 2, seed=5)
+    torch.manual_seed(3)
+    x = agent.update(b)
+    torch.manual_seed(3)
+    y = other.update(b)
+    assert all(torch.allclose(x[k], y[k]) for k in x)
+
+
+def test_fused_adam_takes_the_same_steps_as_the_loop():
+    torch.manual_seed(0)
+    p1 = torch.nn.Parameter(torch.randn(50))
+    p2 = torch.nn.Parameter(p1.detach().clone())
+    fused, loop = make_adam([p1], 1e-2, torch.device("cpu")), torch.optim.Adam([p2], lr=1e-2, foreach=False)
+    for _ in range(20):
+        for p, o in ((p1, fused), (p2, loop)):
+            o.zero_grad()
+            ((p - 1) ** 3).sum().backward()
+            o.step()
+    np.testing.assert_allclose(p1.detach().numpy(), p2.detach().numpy(), rtol=1e-5, atol=1e-6)
+
+
+def test_cached_equivariant_weights_follow_a_fused_adam_step():
+    """The fused kernel does not bump version counters; make_adam's hook must, or no-grad passes (targets,
+    the reward of the just-updated φ, acting) would read stale cached weights."""
+    G = CyclicGroup(4)
+    layer = EquivariantLinear(regular_representation(G) * 2, regular_representation(G) * 3)
+    opt = make_adam(layer.parameters(), 1e-1, torch.device("cpu"))
+    x = torch.randn(7, 8)
+    with torch.no_grad():
+        before = layer(x)  # fills the cache
+    layer(x).square().sum().backward()
+    opt.step()
+    with torch.no_grad():
+        after = layer(x)
+        W, b = layer.assemble()
+    assert not torch.equal(after, before)
+    assert torch.equal(after, torch.nn.functional.linear(x, W, b))
