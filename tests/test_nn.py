@@ -140,7 +140,8 @@ def test_linear_on_ant_and_the_45_degree_irrep():
 
 
 def test_parameter_gradient_is_exact():
-    """The gather-and-sum backward over each parameter's entries agrees with finite differences."""
+    """The gather-and-sum backward over each parameter's entries agrees with finite differences, both for a
+    fresh assembly and for the cached one reattached to θ (what training uses)."""
     cases = [(ANT_OBS, C4.regular_representation() * 2), (C4.regular_representation() * 2, C4.regular_representation()),
              (D4.regular_representation(), direct_sum(list(D4.irreps()))), (C8.regular_representation(), C8.irrep(1))]
     for rep_in, rep_out in cases:
@@ -149,11 +150,28 @@ def test_parameter_gradient_is_exact():
 
         names = [n for n, _ in layer.named_parameters()]
 
-        def f(*params):
+        def fresh(*params):
+            return torch.func.functional_call(_Assemble(layer), {f"layer.{n}": p for n, p in zip(names, params)}, (x,))
+
+        def cached(*params):
+            layer.clear_cache()  # gradcheck perturbs the parameters through .data, which the cache cannot see
             return torch.func.functional_call(layer, dict(zip(names, params)), (x,))
 
         params = tuple(p.detach().clone().requires_grad_() for p in layer.parameters())
-        assert torch.autograd.gradcheck(f, params)
+        assert torch.autograd.gradcheck(fresh, params)
+        assert torch.autograd.gradcheck(cached, params)
+
+
+class _Assemble(torch.nn.Module):
+    """A layer's forward through its differentiable `assemble()` (no cache)."""
+
+    def __init__(self, layer):
+        super().__init__()
+        self.layer = layer
+
+    def forward(self, x):
+        W, b = self.layer.assemble()
+        return torch.nn.functional.linear(x, W, b)
 
 
 def test_checker_flags_a_weight_off_the_commutant():

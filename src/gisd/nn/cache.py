@@ -11,9 +11,9 @@ from gisd.nn.precision import no_autocast
 class AssembledModule(nn.Module):
     """Base for layers whose weights are a function `assemble()` of their own parameters.
 
-    A forward pass that needs a parameter gradient (grad mode on and a parameter requiring grad)
-    assembles afresh; any other pass reuses the last assembly while every parameter's version
-    counter, storage, dtype and device are unchanged. Optimizer steps, `load_state_dict`, `.to()`
+    Every pass reuses the last assembly while every parameter's version counter, storage, dtype and
+    device are unchanged; a pass that needs a parameter gradient (grad mode on and a parameter requiring
+    grad) gets it through `reattach` where the layer has one (`can_reattach`), else assembles afresh. Optimizer steps, `load_state_dict`, `.to()`
     and in-place updates under `torch.no_grad()` (e.g. `target.lerp_(online, tau)`) bump the version
     and so invalidate the cache; writes through `.data` do not, nor do fused optimiser kernels (torch's
     `Adam(fused=True)`): call `clear_cache()` after them, or bump the versions with
@@ -30,17 +30,31 @@ class AssembledModule(nn.Module):
     def _key(self) -> tuple:
         return tuple((p._version, p.data_ptr(), p.dtype, p.device) for p in self.parameters(recurse=False))
 
+    can_reattach = False
+    """Whether `reattach` exists; otherwise a pass that needs a gradient assembles afresh."""
+
+    def reattach(self, assembled: tuple[torch.Tensor, ...]) -> tuple[torch.Tensor, ...]:
+        """The cached assembly made differentiable in the parameters without assembling again (one
+        assembly per parameter change, however many passes need a gradient); see `EquivariantLinear`."""
+        raise NotImplementedError
+
     def weights(self) -> tuple[torch.Tensor, ...]:
-        """The assembled tensors: fresh (differentiable) when a parameter gradient is needed, else cached.
-        Assembly runs in the parameters' precision, also inside an autocast region."""
+        """The assembled tensors: cached, and when a parameter gradient is needed, differentiable in the
+        parameters (through `reattach`, or a fresh assembly). Assembly runs in the parameters' precision,
+        also inside an autocast region."""
         with no_autocast(next(self.parameters(recurse=False)).device.type):
             return self._weights()
 
     def _weights(self) -> tuple[torch.Tensor, ...]:
         if torch.is_grad_enabled() and any(p.requires_grad for p in self.parameters(recurse=False)):
+            if self.can_reattach:
+                return self.reattach(self._cached())
             out = self.assemble()
             self._cache = (self._key(), tuple(None if t is None else t.detach() for t in out))
             return out
+        return self._cached()
+
+    def _cached(self) -> tuple[torch.Tensor, ...]:
         key = self._key()
         # a tensor made under inference_mode cannot be saved for a later backward through the input
         stale = self._cache is None or self._cache[0] != key

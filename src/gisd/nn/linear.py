@@ -131,11 +131,29 @@ class _OrbitGather(torch.autograd.Function):
 
     @staticmethod
     def backward(ctx, grad):
-        members, member_sign = ctx.saved_tensors
-        g = grad.reshape(-1).index_select(0, members.view(-1)).view(members.shape)
-        if member_sign is not None:
-            g = g * member_sign.to(g.dtype)
-        return g.sum(0), None, None, None, None
+        return _orbit_sum(grad, *ctx.saved_tensors), None, None, None, None
+
+
+def _orbit_sum(grad: torch.Tensor, members: torch.Tensor, member_sign: torch.Tensor | None) -> torch.Tensor:
+    """dL/dθ from dL/d(S ⊙ θ[I]): each parameter's entries gathered, signed and summed."""
+    g = grad.reshape(-1).index_select(0, members.view(-1)).view(members.shape)
+    if member_sign is not None:
+        g = g * member_sign.to(g.dtype)
+    return g.sum(0)
+
+
+class _Reattached(torch.autograd.Function):
+    """An assembled W, already computed from θ, as a function of θ: the forward pass returns W itself (no
+    second assembly), the backward pass maps dL/dW to dL/dθ (`EquivariantLinear.theta_grad`)."""
+
+    @staticmethod
+    def forward(ctx, theta, W, layer):
+        ctx.layer = layer
+        return W.view_as(W)
+
+    @staticmethod
+    def backward(ctx, grad):
+        return ctx.layer.theta_grad(grad), None, None
 
 
 def _uniform_bounds(index: np.ndarray, sign: np.ndarray, n_params: int) -> np.ndarray:
@@ -159,9 +177,9 @@ class EquivariantLinear(AssembledModule):
     docstring) and `beta` (coordinates of b in the invariant subspace of ρ_out), so any values of
     them, including after an optimizer step, give an equivariant layer.
 
-    The assembled (W, b) is cached (see `AssembledModule`): a forward pass that needs no parameter
-    gradient reuses it, so inference costs one plain matmul. After writing parameters through
-    `.data` call `clear_cache()`.
+    The assembled (W, b) is cached (see `AssembledModule`) and assembled once per parameter change:
+    inference costs one plain matmul, and a training pass reuses the cached W too, its backward mapping
+    dL/dW to dL/dθ (`theta_grad`). After writing parameters through `.data` call `clear_cache()`.
 
     :param rep_in: ρ_in, the representation of the input (its size is the input width).
     :param rep_out: ρ_out, the representation of the output.
@@ -237,12 +255,32 @@ class EquivariantLinear(AssembledModule):
                 W = self._q_out.to(W.dtype) @ W @ self._q_in.to(W.dtype).T
         else:
             W = self.theta.new_zeros(self.out_features, self.in_features)
+        return W, self.assemble_bias()
+
+    def assemble_bias(self) -> torch.Tensor | None:
+        if self.beta is None:
+            return None
+        if self.signed_permutation:
+            return self.beta.index_select(0, self._b_index) * self._b_sign.to(self.beta.dtype)
+        return self._b_basis.to(self.beta.dtype) @ self.beta
+
+    def theta_grad(self, grad_W: torch.Tensor) -> torch.Tensor:
+        """dL/dθ from dL/dW, the adjoint of the assembly W = Q_out (S ⊙ θ[I]) Q_inᵀ."""
+        if self._q_out is not None:
+            grad_W = self._q_out.to(grad_W.dtype).T @ grad_W @ self._q_in.to(grad_W.dtype)
+        return _orbit_sum(grad_W, self._members, self._member_sign)
+
+    can_reattach = True
+
+    def reattach(self, assembled):
+        """The cached W made differentiable in θ (one assembly per parameter change, however many forward
+        passes need a gradient); the bias, a few numbers, is assembled afresh."""
+        W, _ = assembled
+        if self.n_params and self.theta.requires_grad:
+            W = _Reattached.apply(self.theta, W, self)
         b = None
         if self.beta is not None:
-            if self.signed_permutation:
-                b = self.beta.index_select(0, self._b_index) * self._b_sign.to(self.beta.dtype)
-            else:
-                b = self._b_basis.to(self.beta.dtype) @ self.beta
+            b = self.assemble_bias() if self.beta.requires_grad else assembled[1]
         return W, b
 
     @property
