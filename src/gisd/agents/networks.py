@@ -10,7 +10,9 @@ not symmetric). A gate λ(s, z, a) ∈ [0, 1], read as the probability that symm
 an invariant critic and an unconstrained one pointwise, and the actor follows the same gate:
     Q = (1 - λ) Q_inv + λ Q_free,      μ(s, z) = (1 - λ_π) μ_eq + λ_π μ_free,  λ_π(s, z) = λ(s, z, tanh μ_eq(s, z)).
 Both critics are trained everywhere on the Bellman target of the mixed target critics, and the free actor
-on its own SAC loss beside the mixture's, so the unconstrained model is ready wherever the gate turns to it.
+on its own SAC loss beside the mixture's, against the free critics (the min of the two), so the
+unconstrained model is ready wherever the gate turns to it: there the mixed critic is the free one, and
+the free actor is its greedy policy (a pass through the narrow free critics, not the wide mixed ones).
 The gate learns where the symmetry breaks from the unconstrained critic itself: where the data are
 symmetric, a well-fitted Q_free agrees with its own group average Q̄_free(x) = (1/|G|) Σ_g Q_free(g·x);
 where they are not, it cannot. The gate is regressed (cross-entropy) onto
@@ -233,6 +235,9 @@ class PartialCritic(nn.Module):
         lam = self.gate(x).detach()
         return (1 - lam) * self.invariant(x) + lam * self.free(x)
 
+    def free_value(self, x):
+        return self.free(x)
+
     def td_loss(self, x, target):
         q_free = self.free(x)
         free_err = ((q_free - target) ** 2).mean()
@@ -276,6 +281,10 @@ class SkillCritic(nn.Module):
 
     def td_loss(self, obs, z, a, target):
         return self.head.td_loss(self.inputs(obs, z, a), target)
+
+    def free_value(self, obs, z, a):
+        """The unconstrained critic that an actor's extra policies are trained against (PE-SAC)."""
+        return self.head.free_value(self.inputs(obs, z, a))
 
 
 def build_networks(*, obs_shape, action_dim: int, skill_dim: int, hidden, algo: str, policy: str, symmetry,

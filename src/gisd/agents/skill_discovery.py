@@ -175,9 +175,10 @@ class SkillAgent(Learner):
             mean, log_std = self.actor(obs, z)
             new_action, log_prob = tanh_gaussian_sample(mean, log_std)
             actor_loss = losses.actor_loss(self.min_q(obs, z, new_action), log_prob, alpha)
-            for m, s in self.actor.extra_policies(obs, z):  # PE-SAC trains its free actor on its own loss too
+            for m, s in self.actor.extra_policies(obs, z):  # PE-SAC: the free actor against the free critics
                 a_k, lp_k = tanh_gaussian_sample(m, s)
-                actor_loss = actor_loss + losses.actor_loss(self.min_q(obs, z, a_k), lp_k, alpha)
+                q_k = torch.min(self.critic1.free_value(obs, z, a_k), self.critic2.free_value(obs, z, a_k))
+                actor_loss = actor_loss + losses.actor_loss(q_k, lp_k, alpha)
             self._step("actor", actor_loss)
 
         # 5. α
