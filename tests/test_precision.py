@@ -159,3 +159,33 @@ def test_cached_equivariant_weights_follow_a_fused_adam_step():
         W, b = layer.assemble()
     assert not torch.equal(after, before)
     assert torch.equal(after, torch.nn.functional.linear(x, W, b))
+
+
+def test_low_precision_weights_stay_in_the_commutant_and_pass_theta_its_gradient():
+    G = CyclicGroup(4)
+    rep_in, rep_out = regular_representation(G) * 4, regular_representation(G) * 3
+    layer = EquivariantLinear(rep_in, rep_out)
+    W_low, _ = layer.low_precision_weights(torch.bfloat16)
+    assert W_low.dtype == torch.bfloat16
+    for g in G:  # ρ_out(g) W ρ_in(g)ᵀ = W, exactly, after the cast
+        P_out = torch.as_tensor(rep_out(g), dtype=torch.bfloat16)
+        P_in = torch.as_tensor(rep_in(g), dtype=torch.bfloat16)
+        assert torch.equal(P_out @ W_low @ P_in.T, W_low)
+    x = torch.randn(64, rep_in.size)
+    with torch.autocast(**BF16):
+        layer(x).square().sum().backward()
+    grad_low = layer.theta.grad.clone()
+    layer.theta.grad = None
+    layer(x).square().sum().backward()
+    rel = float((grad_low - layer.theta.grad).norm() / layer.theta.grad.norm())
+    assert grad_low.dtype == torch.float32 and rel < 2e-2, rel
+    # one cast per parameter change: a second autocast pass reuses it, a parameter change renews it
+    cached = layer._low[1]
+    with torch.autocast(**BF16):
+        layer(x)
+    assert layer._low[1] is cached
+    with torch.no_grad():
+        layer.theta.add_(1.0)
+    with torch.autocast(**BF16):
+        layer(x)
+    assert layer._low[1] is not cached

@@ -23,6 +23,7 @@ class AssembledModule(nn.Module):
     def __init__(self):
         super().__init__()
         self._cache: tuple | None = None
+        self._low: tuple | None = None  # a low-precision copy for autocast passes (EquivariantLinear)
 
     def assemble(self) -> tuple[torch.Tensor, ...]:
         raise NotImplementedError
@@ -67,4 +68,4 @@ class AssembledModule(nn.Module):
 
     def clear_cache(self) -> None:
         """Forget the assembled weights; needed only after writing parameters through `.data`."""
-        self._cache = None
+        self._cache = self._low = None

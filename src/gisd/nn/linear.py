@@ -152,8 +152,8 @@ class _Reattached(torch.autograd.Function):
         return W.view_as(W)
 
     @staticmethod
-    def backward(ctx, grad):
-        return ctx.layer.theta_grad(grad), None, None
+    def backward(ctx, grad):  # (a low-precision W's gradient is summed in θ's precision)
+        return ctx.layer.theta_grad(grad.to(ctx.layer.theta.dtype)), None, None
 
 
 def _uniform_bounds(index: np.ndarray, sign: np.ndarray, n_params: int) -> np.ndarray:
@@ -298,11 +298,32 @@ class EquivariantLinear(AssembledModule):
                 f"EquivariantLinear expects inputs of size {self.in_features} (rep_in {self.rep_in.name}), "
                 f"got a last axis of size {x.shape[-1]}"
             )
+        device = x.device.type
+        if torch.is_autocast_enabled(device) and not self.full_precision:
+            W, b = self.low_precision_weights(torch.get_autocast_dtype(device))
+            return F.linear(x, W, b)
         W, b = self.weights()
-        if self.full_precision and torch.is_autocast_enabled(x.device.type):
-            with no_autocast(x.device.type):
+        if self.full_precision and torch.is_autocast_enabled(device):
+            with no_autocast(device):
                 return F.linear(x.to(W.dtype), W, b)
         return F.linear(x, W, b)
+
+    def low_precision_weights(self, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(W, b) in `dtype` for an autocast pass: W cast once per parameter change (autocast itself would
+        cast the assembled W on every pass), reattached to θ when a gradient is needed. Ties survive the
+        cast exactly (equal entries round equally, and rounding commutes with a sign)."""
+        with no_autocast(self.theta.device.type):
+            W, b = self._cached()
+            key = self._cache[0]
+            if self._low is None or self._low[0] != (key, dtype):
+                self._low = ((key, dtype), W.to(dtype))
+            W_low = self._low[1]
+            if torch.is_grad_enabled():
+                if self.n_params and self.theta.requires_grad:
+                    W_low = _Reattached.apply(self.theta, W_low, self)
+                if self.beta is not None and self.beta.requires_grad:
+                    b = self.assemble_bias()
+            return W_low, None if b is None else b.to(dtype)
 
     def extra_repr(self) -> str:
         return (
