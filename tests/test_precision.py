@@ -189,3 +189,17 @@ def test_low_precision_weights_stay_in_the_commutant_and_pass_theta_its_gradient
     with torch.autocast(**BF16):
         layer(x)
     assert layer._low[1] is not cached
+
+
+def test_phi_stays_float32_under_bf16():
+    """φ's differences are the reward: a step of 0.01 at a position of 10 would not survive bf16 hidden
+    activations. So the φ step of a bf16 run is the fp32 run's, bit for bit, while the SAC part differs."""
+    b = random_batch(64, 2, seed=0)
+    out = {}
+    for precision in ("fp32", "bf16"):
+        agent, _ = small_agent(precision=precision, hidden=(64, 64))
+        torch.manual_seed(0)
+        out[precision] = agent.update(b)
+    for k in ("loss/phi", "loss/dual", "phi_step", "reward"):
+        assert float(out["fp32"][k]) == float(out["bf16"][k]), k
+    assert float(out["fp32"]["loss/critic"]) != float(out["bf16"]["loss/critic"])

@@ -34,15 +34,16 @@ from torch import nn
 
 from gisd.groups import Representation, direct_sum
 from gisd.nn import EquivariantGaussianPolicy, EquivariantMLP, FlipEquivariantCNN, InvariantMLP, PixelEncoder
-from gisd.nn.precision import OutputLinear, no_autocast
+from gisd.nn.precision import Float32Linear, no_autocast
 
 
 def mlp(in_dim: int, out_dim: int, hidden: tuple[int, ...], activation=nn.ReLU) -> nn.Sequential:
+    # the input and output layers compute in float32 also under autocast (gisd.nn.precision)
     layers, d = [], in_dim
-    for h in hidden:
-        layers += [nn.Linear(d, h), activation()]
+    for i, h in enumerate(hidden):
+        layers += [(Float32Linear if i == 0 else nn.Linear)(d, h), activation()]
         d = h
-    layers.append(OutputLinear(d, out_dim))  # float32 also under autocast (gisd.nn.precision)
+    layers.append(Float32Linear(d, out_dim))
     return nn.Sequential(*layers)
 
 

@@ -21,6 +21,7 @@ from torch.autograd.graph import increment_version
 
 from gisd.agents import losses
 from gisd.nn import tanh_gaussian_sample
+from gisd.nn.precision import no_autocast
 
 
 @contextmanager
@@ -132,11 +133,13 @@ class SkillAgent(Learner):
     def _step(self, name: str, loss: torch.Tensor) -> None:
         opt = self.optimizers[name]
         opt.zero_grad(set_to_none=True)
-        loss.backward()
+        with no_autocast(self.device.type):  # the backward pass follows the forward's dtypes, never autocast's
+            loss.backward()
         opt.step()
 
     def autocast(self):
-        """The update's precision: bf16 autocasts the hidden layers' matmuls (see `gisd.nn.precision`)."""
+        """The update's precision: bf16 autocasts the hidden layers' matmuls of the actor and critics (φ
+        stays float32; see `phi_pair` and `gisd.nn.precision`)."""
         return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16")
 
     def update(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -197,8 +200,10 @@ class SkillAgent(Learner):
         }
 
     def phi_pair(self, obs, next_obs):
-        """φ(s), φ(s′) in one forward pass (one weight assembly, one larger matmul)."""
-        both = self.phi(torch.cat([obs, next_obs]))
+        """φ(s), φ(s′) in one forward pass (one larger matmul), always in float32: their difference is the
+        reward, and bf16 hidden activations would round away a step that is small against the state."""
+        with no_autocast(self.device.type):
+            both = self.phi(torch.cat([obs, next_obs]))
         return both[: len(obs)], both[len(obs):]
 
     def min_q(self, obs, z, a):

@@ -15,7 +15,7 @@ from torch import nn
 
 from gisd.groups import PlanarGroup, Representation, regular_representation
 from gisd.nn.linear import EquivariantLinear
-from gisd.nn.precision import OutputLinear
+from gisd.nn.precision import Float32Linear
 
 Hidden = Sequence["int | Representation"]
 
@@ -40,10 +40,11 @@ def hidden_representation(group: PlanarGroup, width: "int | Representation", act
 
 
 def _trunk(rep_in: Representation, hidden: Hidden, activation) -> tuple[list[nn.Module], Representation]:
+    # the input layer computes in float32 also under autocast (gisd.nn.precision)
     layers, rep = [], rep_in
-    for width in hidden:
+    for i, width in enumerate(hidden):
         nxt = hidden_representation(rep_in.group, width, activation)
-        layers += [EquivariantLinear(rep, nxt), activation()]
+        layers += [EquivariantLinear(rep, nxt, full_precision=i == 0), activation()]
         rep = nxt
     return layers, rep
 
@@ -112,7 +113,7 @@ class InvariantMLP(nn.Module):
         self.rep_in, self.out_dim = rep_in, out_dim
         layers, last = _trunk(rep_in, hidden, activation)
         if layers:
-            layers += [GroupPooling(last), OutputLinear(last.size // rep_in.group.order, out_dim)]
+            layers += [GroupPooling(last), Float32Linear(last.size // rep_in.group.order, out_dim)]
         else:
             layers = [EquivariantLinear(rep_in, rep_in.group.trivial_representation() * out_dim, full_precision=True)]
         self.layers = nn.Sequential(*layers)

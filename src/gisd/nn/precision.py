@@ -2,10 +2,11 @@
 
 Inside a `torch.autocast(..., dtype=torch.bfloat16)` region (`SkillAgent(precision="bf16")`) linear and
 convolution layers compute in bfloat16. bfloat16 keeps 8 significant bits, too few for what the losses
-difference and regress: φ(s′) − φ(s) between two encodings of similar size, and Q-values against Bellman
-targets. So a network's output layer (`OutputLinear`, or `EquivariantLinear(full_precision=True)`) always
-computes in float32 from a float32 copy of its input, and weight assembly (`AssembledModule.weights`) and
-group averaging never autocast. The layers' parameters, the optimiser state and the losses are float32
+difference and regress: φ(s′) − φ(s) between two encodings of similar size, Q-values against Bellman
+targets, and the raw observations themselves (a position of 10 is rounded to 1/16, more than a step
+moves). So a network's input and output layers (`Float32Linear`, or `EquivariantLinear(full_precision=True)`)
+always compute in float32 from a float32 copy of their input, only the wide hidden-to-hidden layers
+autocast, and weight assembly (`AssembledModule.weights`) and group averaging never do. The layers' parameters, the optimiser state and the losses are float32
 throughout; an equivariant layer's weight is tied exactly, so rounding it to bfloat16 keeps it equivariant.
 """
 
@@ -25,8 +26,9 @@ def no_autocast(device_type: str):
         yield
 
 
-class OutputLinear(nn.Linear):
-    """nn.Linear that computes in its parameters' precision even inside autocast (a network's output layer)."""
+class Float32Linear(nn.Linear):
+    """nn.Linear that computes in its parameters' precision even inside autocast (a network's input and
+    output layers)."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if not torch.is_autocast_enabled(x.device.type):

@@ -34,9 +34,9 @@ class Config:
     device: str = "auto"
     """`auto` (CUDA when present), `cpu`, `cuda`, `cuda:1`, …"""
     precision: str = "fp32"
-    """Update-step matmuls: `fp32`, or `bf16` (autocast; output layers, losses and weights stay float32).
-    bf16 pays off on GPUs and on CPUs with AMX or AVX-512 BF16 (3.5x on a 2×1024 step here); elsewhere it
-    is slower. Acting and evaluation always run in float32."""
+    """Update-step matmuls: `fp32`, or `bf16` (autocast of the actor's and critics' hidden layers; φ, the
+    input and output layers, losses and weights stay float32). bf16 pays off on GPUs and on CPUs with AMX
+    or AVX-512 BF16; elsewhere it is slower. Acting and evaluation always run in float32."""
 
     # collection: 8 trajectories of one episode each, then `grad_steps` updates (METRA: 1,600 steps : 50 updates)
     num_envs: int = 8
