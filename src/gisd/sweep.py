@@ -78,7 +78,7 @@ def run_name(env: str, algo: str, seed: int) -> str:
 
 def plan(env: str, algos: Iterable[str], seeds: Iterable[int], out, *, steps: int | None = None,
          policy: str | None = None, irreps: str | None = None, device: str | None = None,
-         overrides: Iterable[str] = (), threads: int = 1) -> list[RunSpec]:
+         precision: str | None = None, overrides: Iterable[str] = (), threads: int = 1) -> list[RunSpec]:
     """The runs of a sweep, each config resolved as `gisd train --env ENV --algo A --seed S` would.
 
     :param policy: GISD's SAC variant (METRA runs ignore it, so it is not written into their configs).
@@ -99,7 +99,7 @@ def plan(env: str, algos: Iterable[str], seeds: Iterable[int], out, *, steps: in
             gisd_only = algo == "gisd"
             args = argparse.Namespace(preset=None, env=env, algo=algo, policy=policy if gisd_only else None,
                                       irreps=irreps if gisd_only else None, steps=steps, seed=seed, device=device,
-                                      resume=False, out=folder, overrides=list(overrides), no_progress=True)
+                                      precision=precision, resume=False, out=folder, overrides=list(overrides), no_progress=True)
             cfg, _ = resolve_config(args)
             specs.append(RunSpec(folder.name, str(folder), cfg.to_dict(), threads))
     return specs

@@ -25,6 +25,7 @@ def register(sub) -> None:
     p.add_argument("--policy", choices=["equivariant", "partial", "plain"], help="GISD's SAC variant")
     p.add_argument("--irreps", help="frequency mask of GISD skills, e.g. rot1")
     p.add_argument("--device", help="auto (default), cpu, cuda, cuda:N")
+    p.add_argument("--precision", choices=["fp32", "bf16"], help="update-step matmuls of every run (default fp32)")
     p.add_argument("--set", dest="overrides", nargs="+", default=[], metavar="KEY=VALUE",
                    help="override a config field of every run, as in `gisd train --set`")
     p.add_argument("--workers", type=_positive_int,
@@ -45,7 +46,8 @@ def run(args) -> int:
         sweep.require_ray()
         sweep.probe_ray(args.ray)
     specs = sweep.plan(args.env, args.algos, args.seeds, args.out, steps=args.steps, policy=args.policy,
-                       irreps=args.irreps, device=args.device, overrides=args.overrides, threads=args.threads)
+                       irreps=args.irreps, device=args.device, precision=args.precision, overrides=args.overrides,
+                       threads=args.threads)
     try:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
