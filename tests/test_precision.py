@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from gisd.agents.networks import GroupAverage, mlp
-from gisd.agents.skill_discovery import make_adam
+from gisd.agents.sac import make_adam
 from gisd.errors import UserError
 from gisd.groups import CyclicGroup, regular_representation
 from gisd.nn import EquivariantGaussianPolicy, EquivariantLinear, EquivariantMLP, InvariantMLP

@@ -23,7 +23,6 @@ batched skill-policy call every step), then takes `grad_steps` SAC updates (METR
 
 from __future__ import annotations
 
-import copy
 import csv
 import dataclasses
 import json
@@ -37,9 +36,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from gisd.agents import losses
 from gisd.agents.networks import EquivariantActor, InvariantCritic, PlainActor, PlainCritic
-from gisd.agents.skill_discovery import Learner, make_adam
+from gisd.agents.sac import SoftActorCritic
 from gisd.envs import make, symmetry_of
 from gisd.envs.ant import OBS_DIM as ANT_OBS_DIM
 from gisd.envs.symmetry import Symmetry
@@ -396,25 +394,18 @@ def act_on_task_obs(symmetry: Symmetry, g, obs):
     return symmetry.act_obs(g, obs)
 
 
-class HighLevelSAC(Learner):
-    """SAC on semi-MDP transitions (s, a, R, s'): twin critics, then the actor, then α, then the targets."""
+class HighLevelSAC(SoftActorCritic):
+    """SAC (`gisd.agents.sac`) on semi-MDP transitions (s, a, R, s'): twin critics, then the actor, then α,
+    then the targets; γ per high-level step, and episodes end by time limit only."""
 
     def __init__(self, actor: HighLevelActor, critic1: HighLevelCritic, critic2: HighLevelCritic, *, skill_dim: int,
                  lr: float, discount: float, tau: float, alpha_init: float, target_entropy: float, device: torch.device):
-        super().__init__()
-        self.actor, self.critic1, self.critic2 = actor, critic1, critic2
-        self.target1, self.target2 = copy.deepcopy(critic1), copy.deepcopy(critic2)
-        for p in list(self.target1.parameters()) + list(self.target2.parameters()):
-            p.requires_grad_(False)
-        self.log_alpha = nn.Parameter(torch.tensor(float(np.log(alpha_init))))
-        self.skill_dim, self.discount, self.tau, self.target_entropy = skill_dim, discount, tau, target_entropy
+        super().__init__(actor, critic1, critic2, discount=discount, tau=tau, alpha_init=alpha_init,
+                         target_entropy=target_entropy)
+        self.skill_dim = skill_dim
         self.to(device)
         self.device = device
-        self.optimizers = {
-            "critic": make_adam(list(critic1.parameters()) + list(critic2.parameters()), lr, device),
-            "actor": make_adam(actor.parameters(), lr, device),
-            "alpha": make_adam([self.log_alpha], lr, device),
-        }
+        self.optimizers = self.sac_optimizers(lr, device)
 
     @torch.no_grad()
     def act(self, obs, deterministic: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -422,37 +413,8 @@ class HighLevelSAC(Learner):
         a, _ = tanh_gaussian_sample(*self.actor(to_tensor(obs, self.device)), deterministic=deterministic)
         return a.cpu().numpy(), unit_skill(a).cpu().numpy()
 
-    def _step(self, name: str, loss: torch.Tensor) -> None:
-        opt = self.optimizers[name]
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-
-    def min_q(self, obs, a):
-        return torch.min(self.critic1(obs, a), self.critic2(obs, a))
-
     def update(self, batch: dict) -> dict[str, torch.Tensor]:
-        obs, a, reward, nxt = batch["obs"], batch["action"], batch["reward"], batch["next_obs"]
-        alpha = self.log_alpha.exp().detach()
-        with torch.no_grad():
-            next_a, next_log_prob = tanh_gaussian_sample(*self.actor(nxt))
-            next_q = torch.min(self.target1(nxt, next_a), self.target2(nxt, next_a))
-            # y = R + γ (min Q̄(s', a') − α log π(a' | s')): γ per high-level step; episodes end by time limit only
-            target = losses.bellman_target(reward, next_q, next_log_prob, alpha, self.discount)
-        critic_loss = self.critic1.td_loss(obs, a, target) + self.critic2.td_loss(obs, a, target)
-        self._step("critic", critic_loss)
-
-        new_a, log_prob = tanh_gaussian_sample(*self.actor(obs))
-        actor_loss = losses.actor_loss(self.min_q(obs, new_a), log_prob, alpha)
-        self._step("actor", actor_loss)
-
-        alpha_loss = losses.alpha_loss(self.log_alpha, log_prob, self.target_entropy)
-        self._step("alpha", alpha_loss)
-
-        losses.polyak_update(self.target1, self.critic1, self.tau)
-        losses.polyak_update(self.target2, self.critic2, self.tau)
-        return {"loss/critic": critic_loss.detach(), "loss/actor": actor_loss.detach(), "loss/alpha": alpha_loss.detach(),
-                "alpha": alpha, "q": target.mean(), "entropy": -log_prob.mean().detach()}
+        return self.sac_update((batch["obs"],), batch["action"], batch["reward"], (batch["next_obs"],))
 
 
 # ---------------------------------------------------------------------------------------- the semi-MDP

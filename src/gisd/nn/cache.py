@@ -17,7 +17,7 @@ class AssembledModule(nn.Module):
     and in-place updates under `torch.no_grad()` (e.g. `target.lerp_(online, tau)`) bump the version
     and so invalidate the cache; writes through `.data` do not, nor do fused optimiser kernels (torch's
     `Adam(fused=True)`): call `clear_cache()` after them, or bump the versions with
-    `torch.autograd.graph.increment_version` (as `gisd.agents.skill_discovery.make_adam` does).
+    `torch.autograd.graph.increment_version` (as `gisd.agents.sac.make_adam` does).
     """
 
     def __init__(self):
