@@ -155,3 +155,23 @@ def test_the_horizon_is_fixed_and_shared():
         venv.step(np.zeros((2, 2)))
     venv.reset()
     assert venv.elapsed_steps == 0
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_a_run_s_thread_budget_reaches_torch_and_the_ant_batch(threads, tmp_path):
+    """On a Ray node a worker sees every core: the run's `threads` must bound MuJoCo's pool, not only torch's."""
+    import torch
+
+    from gisd.training.config import preset
+    from gisd.training.trainer import Trainer
+
+    before = torch.get_num_threads()
+    try:
+        cfg = preset("ant-metra").override(threads=threads, hidden=(32, 32), buffer_size=2_000, progress=False)
+        trainer = Trainer(cfg, tmp_path / "run")
+        assert torch.get_num_threads() == threads
+        assert len(trainer.env._shares) == threads and (trainer.env._pool is None) == (threads == 1)
+    finally:
+        torch.set_num_threads(before)
+    arena = Trainer(preset("arena-gisd").override(threads=1, progress=False), tmp_path / "arena")
+    assert arena.env.num_envs == 8  # no simulator threads to bound: accepted, ignored

@@ -101,6 +101,9 @@ def plan(env: str, algos: Iterable[str], seeds: Iterable[int], out, *, steps: in
                                       irreps=irreps if gisd_only else None, steps=steps, seed=seed, device=device,
                                       precision=precision, resume=False, out=folder, overrides=list(overrides), no_progress=True)
             cfg, _ = resolve_config(args)
+            # the run's share of the machine, for torch and for a simulator that steps in threads (on Ray a
+            # worker sees every core of its node)
+            cfg = cfg.override(threads=threads)
             specs.append(RunSpec(folder.name, str(folder), cfg.to_dict(), threads))
     return specs
 

@@ -33,6 +33,9 @@ class Config:
     seed: int = 0
     device: str = "auto"
     """`auto` (CUDA when present), `cpu`, `cuda`, `cuda:1`, …"""
+    threads: int = 0
+    """CPU threads of the run: torch's intra-op pool and the Ant batch's MuJoCo workers (0: torch's default
+    and the cores this process may use). A sweep sets it to each run's share of the machine."""
     precision: str = "fp32"
     """Update-step matmuls: `fp32`, or `bf16` (autocast of the actor's and critics' hidden layers; φ, the
     input and output layers, losses and weights stay float32). bf16 pays off on GPUs and on CPUs with AMX
@@ -93,6 +96,8 @@ class Config:
         for name in ("steps", "num_envs", "grad_steps", "batch_size", "buffer_size", "skill_dim", "eval_every", "eval_skills", "checkpoint_every", "keep_checkpoints"):
             if getattr(self, name) < 1:
                 raise UserError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.threads < 0:
+            raise UserError(f"threads must be >= 0 (0: all usable cores), got {self.threads}")
         if self.learning_starts < 0:
             raise UserError(f"learning_starts must be >= 0, got {self.learning_starts}")
         for name in ("hidden", "partial_free_hidden"):

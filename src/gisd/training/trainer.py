@@ -39,7 +39,7 @@ import torch
 
 from gisd.agents.networks import build_networks, orbit_averaged_statistics
 from gisd.agents.skill_discovery import NonFiniteError, SkillAgent, check_finite
-from gisd.envs import declared
+from gisd.envs import ENVS, declared, env_id
 from gisd.envs.vector import make_vector
 from gisd.errors import UserError
 from gisd.evaluation.coverage import coverage, region_coverage
@@ -52,8 +52,9 @@ METRIC_FIELDS = ["epoch", "env_steps", "coverage", "coverage_frac", "sps", "wall
                  "loss/critic", "loss/actor", "loss/alpha", "reward", "dual_lam", "alpha", "phi_step", "entropy"]
 
 
-# fields a resumed run may change: train longer, on another device or in another precision, with or without a progress bar
-RESUMABLE_CHANGES = ("steps", "device", "precision", "progress")
+# fields a resumed run may change: train longer, on another device, in another precision or with other
+# threads, with or without a progress bar
+RESUMABLE_CHANGES = ("steps", "device", "precision", "threads", "progress")
 # what a stop signal makes the run exit with (the shell's 128 + signal number)
 STOP_EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
 
@@ -211,7 +212,9 @@ class Trainer:
             self._check_creatable()
         torch.manual_seed(cfg.seed)
         self.rng = np.random.default_rng(cfg.seed)
-        self.env = make_vector(cfg.env, cfg.num_envs, seed=cfg.seed)
+        if cfg.threads:
+            torch.set_num_threads(cfg.threads)
+        self.env = make_vector(cfg.env, cfg.num_envs, seed=cfg.seed, threads=self._simulator_threads())
         self.symmetry = self.env.symmetry
         obs_shape = self.env.single_observation_space.shape
         action_dim = int(np.prod(self.env.single_action_space.shape))
@@ -335,6 +338,10 @@ class Trainer:
         finally:
             torch.set_num_threads(before)
 
+    def _simulator_threads(self) -> int | None:
+        """The run's thread budget for a batch that steps in threads (the Ant's); None: its default."""
+        return (self.cfg.threads or None) if env_id(self.cfg.env) == ENVS["ant"][0] else None
+
     def collect_epoch(self) -> None:
         n = self.cfg.num_envs
         z = self.agent.sample_skills(n, self.rng)
@@ -360,7 +367,7 @@ class Trainer:
 
     def rollout(self, z: np.ndarray, deterministic: bool = True, seed: int = 0):
         if self.eval_env is None or self.eval_env.num_envs != len(z):
-            self.eval_env = make_vector(self.cfg.env, len(z), seed=seed)
+            self.eval_env = make_vector(self.cfg.env, len(z), seed=seed, threads=self._simulator_threads())
         obs, info = self.eval_env.reset(seed=seed)
         xy = [info["xy"]]
         with self.inference_threads():
