@@ -91,7 +91,7 @@ def test_regular_representation_contains_each_irrep_by_its_dimension():
 
 
 def test_ant_observation_decomposition_matches_reference_counts():
-    """REFERENCE §3: Ant's 29-d observation is 9 trivial + 8 frequency-1 + 4 sign irreps of C4."""
+    """Ant's 29-d observation is 9 trivial + 8 frequency-1 + 4 sign irreps of C4."""
     C4 = CyclicGroup(4)
     s = [1, -1, -1, 1]
     perm, signs = [], []

@@ -41,7 +41,7 @@ GROUPS = [C4, C8, D1, D4]
 
 
 def ant_reps():
-    """Ant's C4 action on its 29-d observation and on its 8 actuators (REFERENCE §3)."""
+    """Ant's C4 action on its 29-d observation and on its 8 actuators."""
     s = [1, -1, -1, 1]
     perm, signs = list(range(29)), [1] * 29
     for i in (0, 4, 15, 18):  # planar pairs: x → y, y → -x
