@@ -104,7 +104,8 @@ def run(args) -> int:
         start = (f"resuming from {trainer.resumed_from.name}, epoch {trainer.epoch}" if trainer.resumed_from
                  else "no checkpoint yet: starting from epoch 0" if trainer.resume else "no run there yet: starting it")
         print(f"--resume: {start}", flush=True)
-    print(f"run folder: {out}  ({cfg.algo} on {cfg.env}, {cfg.steps:,} env steps, device {trainer.device}, "
+    precision = "" if cfg.precision == "fp32" else f" ({cfg.precision} updates)"
+    print(f"run folder: {out}  ({cfg.algo} on {cfg.env}, {cfg.steps:,} env steps, device {trainer.device}{precision}, "
           f"replay buffer {trainer.buffer.nbytes / 2**20:.0f} MiB)", flush=True)
     try:
         last = trainer.train()
