@@ -9,7 +9,10 @@
   * collection with inference against bare `mj_step` physics (frame_skip 5);
   * GISD's update step (equivariant and partially equivariant SAC) against METRA's at equal width.
 
-    python benchmarks/bench_training_loop.py [--threads 2] [--repeats 2]
+    python benchmarks/bench_training_loop.py [--threads 2] [--repeats 2] [--device cuda]
+
+With `--device cuda` the networks and updates run on the GPU (the naive loop's too), the matmul rates are
+the GPU's, and timings synchronise the device.
 """
 
 from __future__ import annotations
@@ -45,17 +48,28 @@ def bare_physics_rate(steps: int = 4000) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+DEVICE = "cpu"
+
+
+def sync() -> None:
+    if DEVICE.startswith("cuda"):
+        torch.cuda.synchronize()
+
+
 def make_trainer(name: str, out: Path, **over) -> Trainer:
-    cfg = preset(name).override(learning_starts=0, progress=False, eval_every=10**9, checkpoint_every=10**9, **over)
+    cfg = preset(name).override(learning_starts=0, progress=False, eval_every=10**9, checkpoint_every=10**9,
+                                device=DEVICE, **over)
     return Trainer(cfg, out)
 
 
 def time_updates(trainer: Trainer, n: int) -> float:
     batch = {k: trainer.agent._tensor(v) for k, v in trainer.buffer.sample(trainer.cfg.batch_size, trainer.rng).items()}
     trainer.agent.update(batch)
+    sync()
     t0 = time.perf_counter()
     for _ in range(n):
         trainer.agent.update(batch)
+    sync()
     return (time.perf_counter() - t0) / n
 
 
@@ -82,23 +96,27 @@ def naive_loop_rate(naive: NaiveMetra, buffer, batch_size: int, steps: int) -> t
         if t % 32 == 31:
             t1 = time.perf_counter()
             naive.update(buffer.sample(batch_size, rng))
+            sync()
             t_update.append(time.perf_counter() - t1)
     return steps / (time.perf_counter() - t0), float(np.median(t_update))
 
 
 def sample_skill(rng, naive) -> np.ndarray:
-    z = rng.standard_normal(naive.phi(torch.zeros(1, 29)).shape[-1])
+    z = rng.standard_normal(naive.phi(torch.zeros(1, 29, device=naive.device)).shape[-1])
     return (z / np.linalg.norm(z)).astype(np.float32)
 
 
 def matmul_rate(dtype, m: int, k: int, n: int, seconds: float = 1.0) -> float:
-    a, b = torch.randn(m, k, dtype=dtype), torch.randn(k, n, dtype=dtype)
+    a, b = torch.randn(m, k, dtype=dtype, device=DEVICE), torch.randn(k, n, dtype=dtype, device=DEVICE)
     for _ in range(3):
         a @ b
+    sync()
     reps, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
-        a @ b
-        reps += 1
+        for _ in range(10):
+            a @ b
+        sync()
+        reps += 10
     return 2 * m * k * n * reps / (time.perf_counter() - t0)
 
 
@@ -106,7 +124,7 @@ def full_loop_epoch(trainer: Trainer) -> tuple[float, float]:
     t0 = time.perf_counter()
     trainer.collect_epoch()
     t1 = time.perf_counter()
-    trainer.update_epoch()
+    trainer.update_epoch()  # (ends with a host read of the epoch's losses: synchronised)
     return t1 - t0, time.perf_counter() - t1
 
 
@@ -115,9 +133,13 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--repeats", type=int, default=2, help="interleaved repeats of each loop (one epoch each)")
     p.add_argument("--updates", type=int, default=8, help="update steps per timing of one agent")
+    p.add_argument("--device", default="cpu", help="cpu (default) or cuda[:N]: where the networks and updates run")
     args = p.parse_args()
+    global DEVICE
+    DEVICE = args.device
     torch.set_num_threads(args.threads)
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, MuJoCo {mujoco.__version__}")
+    where = torch.cuda.get_device_name(torch.device(DEVICE)) if DEVICE.startswith("cuda") else "CPU"
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, MuJoCo {mujoco.__version__}, networks on {where}")
 
     with tempfile.TemporaryDirectory() as tmp:
         loops = {prec: make_trainer("ant-metra", Path(tmp) / f"metra-{prec}", precision=prec) for prec in ("fp32", "bf16")}

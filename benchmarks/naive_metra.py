@@ -31,6 +31,7 @@ class NaiveMetra:
         self.log_alpha = torch.nn.Parameter(agent.log_alpha.detach().clone())
         self.discount, self.tau, self.slack = agent.discount, agent.tau, agent.dual_slack
         self.target_entropy, self.constraint = agent.target_entropy, agent.constraint
+        self.device = agent.device
         self.opt = {
             "phi": torch.optim.Adam(self.phi.parameters(), lr=lr),
             "dual": torch.optim.Adam([self.log_dual_lam], lr=lr),
@@ -46,11 +47,13 @@ class NaiveMetra:
 
     def act(self, obs: np.ndarray, z: np.ndarray) -> np.ndarray:
         with torch.no_grad():
-            mean, log_std = self.actor(torch.as_tensor(obs[None], dtype=torch.float32), torch.as_tensor(z[None]))
-            return torch.tanh(mean + log_std.exp() * torch.randn_like(mean))[0].numpy()
+            mean, log_std = self.actor(torch.as_tensor(obs[None], dtype=torch.float32, device=self.device),
+                                       torch.as_tensor(z[None], device=self.device))
+            return torch.tanh(mean + log_std.exp() * torch.randn_like(mean))[0].cpu().numpy()
 
     def update(self, batch: dict) -> None:
-        obs, next_obs, action, z = (torch.as_tensor(batch[k], dtype=torch.float32) for k in ("obs", "next_obs", "action", "skill"))
+        obs, next_obs, action, z = (torch.as_tensor(batch[k], dtype=torch.float32, device=self.device)
+                                    for k in ("obs", "next_obs", "action", "skill"))
         phi_s, phi_next = self.phi(obs), self.phi(next_obs)
         penalty = losses.constraint_penalty(phi_s, phi_next, self.slack, self.constraint)
         phi_loss = losses.phi_loss(losses.skill_reward(phi_s, phi_next, z), penalty, self.log_dual_lam.exp())
