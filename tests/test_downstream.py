@@ -1,11 +1,14 @@
 """Downstream control over frozen skills: the high level picks a unit skill every K steps, its equivariant
 version is invariant in the paper's sense, π^h(g·z | g·s) = π^h(z | s), the goal-quadrant restriction
-is a task the group maps onto the other quadrants, and `gisd downstream` writes its files or refuses
-bad input with one line and exit code 2."""
+is a task the group maps onto the other quadrants, `gisd downstream` writes its files or refuses
+bad input with one line and exit code 2, and a run stopped, killed or left with a corrupted checkpoint
+resumes to exactly the rows of an uninterrupted one."""
 
 import csv
+import dataclasses
 import json
 import math
+import signal
 
 import gymnasium as gym
 import numpy as np
@@ -19,6 +22,8 @@ from gisd.downstream.hierarchical import (
     TASKS,
     Downstream,
     HighLevelSAC,
+    SemiMDPEpisodes,
+    TransitionBuffer,
     act_on_task_obs,
     load_skill_run,
     quadrant_orbit,
@@ -26,8 +31,10 @@ from gisd.downstream.hierarchical import (
 )
 from gisd.downstream.figures import figure_title, mirrored_goal_skills, plot_fourier_skills
 from gisd.envs.ant_multigoals import multigoal_symmetry
+from gisd.errors import UserError
 from gisd.groups import FourierSpace
 from gisd.nn import act, tanh_gaussian_log_prob
+from gisd.training import checkpoint as ckpt
 
 torch.set_num_threads(1)
 
@@ -280,3 +287,210 @@ def test_quadruped_goal_runs_over_a_pixel_skill_run(tmp_path):
     plot_fourier_skills(data, ds.skills.space, tmp_path / "fourier.png", figure_title(ds, data["g"]))
     assert (tmp_path / "fourier.png").is_file()
     ds.close()
+
+
+# ------------------------------------------------------------------ checkpoints and --resume
+class Killed(BaseException):
+    """A kill in the middle of an epoch: nothing after it runs, no checkpoint is written."""
+
+
+def interrupt(ds, epoch: int, how: str):
+    """When `ds` starts epoch `epoch` (counted from 1): SIGTERM (it arrives during that epoch) or a kill."""
+    collect = ds.collect_epoch
+
+    def collect_epoch():
+        if ds.epoch + 1 == epoch:
+            if how == "kill":
+                raise Killed
+            signal.raise_signal(getattr(signal, how))
+        return collect()
+
+    ds.collect_epoch = collect_epoch
+    return ds
+
+
+def small_config(skills, **changes):
+    """Epochs of 400 steps (2 envs), checkpoints every 2 epochs, evaluations every 2."""
+    base = DownstreamConfig(run=str(skills.path), task="ant-multigoal", steps=2400, num_envs=2, hidden=(16, 16),
+                            learning_starts=8, grad_steps=2, batch_size=8, eval_every=2, eval_episodes=2,
+                            checkpoint_every=2, device="cpu", progress=False)
+    return dataclasses.replace(base, **changes)
+
+
+def rows_but_timing(folder):
+    return [{k: v for k, v in r.items() if k not in ("sps", "wall_time")} for r in read_csv(folder / "metrics.csv")]
+
+
+def checkpoint_names(folder):
+    return sorted(p.name for p in folder.glob("ckpt_*.pt"))
+
+
+def tensorboard_scalars(folder, tag):
+    """{step: [values]} of `tag` as TensorBoard reads them: the event files in the order they were begun, each
+    resumed writer's purge (a session start at step p) dropping the events it is about to redo."""
+    from tensorboard.backend.event_processing.event_file_loader import LegacyEventFileLoader
+
+    files = [list(LegacyEventFileLoader(str(p)).Load()) for p in (folder / "tb").glob("events.out.tfevents.*")]
+    out: dict[int, list] = {}
+    for events in sorted(files, key=lambda ev: ev[0].wall_time):
+        for e in events:
+            if e.HasField("session_log") and e.session_log.status == e.session_log.START:
+                out = {s: v for s, v in out.items() if s < e.step}
+            for v in e.summary.value:
+                if v.tag == tag:
+                    out.setdefault(e.step, []).append(v.simple_value)
+    return out
+
+
+def test_a_stopped_killed_and_resumed_run_writes_the_rows_of_an_uninterrupted_one(gisd_skills, tmp_path):
+    cfg = small_config(gisd_skills)  # 6 epochs
+    whole = Downstream(cfg, tmp_path / "whole", skills=gisd_skills)
+    whole.train()
+    whole.close()
+
+    out = tmp_path / "parts"
+
+    def resume(cfg):
+        return Downstream(cfg, out, skills=gisd_skills, resume=True)
+
+    # 1. a 4-epoch run (--resume on a folder with no run starts one) gets SIGTERM during epoch 3: it ends the
+    #    epoch, checkpoints it and stops, without highlevel.pt
+    short = dataclasses.replace(cfg, steps=1600)
+    ds = interrupt(resume(short), 3, "SIGTERM")
+    assert not ds.resume and ds.resumed_from is None
+    ds.train()
+    ds.close()
+    assert ds.stopped_by == "SIGTERM" and ds.epoch == 3
+    assert checkpoint_names(out) == ["ckpt_2.pt", "ckpt_3.pt"] and not (out / "highlevel.pt").exists()
+    # 2. resumed, it finishes its 4 epochs
+    ds = resume(short)
+    assert ds.resumed_from == out / "ckpt_3.pt" and ds.epoch == 3
+    ds.train()
+    ds.close()
+    assert ds.stopped_by is None and (out / "highlevel.pt").is_file()
+    # 3. resumed with more steps (and so a larger transition buffer) and killed in epoch 6, after epoch 5's
+    #    row but before a checkpoint
+    ds = interrupt(resume(cfg), 6, "kill")
+    with pytest.raises(Killed):
+        ds.train()
+    ds.close()
+    assert len(read_csv(out / "metrics.csv")) == 5 and checkpoint_names(out) == ["ckpt_3.pt", "ckpt_4.pt"]
+    # 4. resumed from ckpt_4, it drops epoch 5's row and redoes it
+    ds = resume(cfg)
+    assert ds.resumed_from == out / "ckpt_4.pt" and len(read_csv(out / "metrics.csv")) == 4
+    ds.train()
+    ds.close()
+
+    rows = rows_but_timing(out)
+    assert [int(r["epoch"]) for r in rows] == [1, 2, 3, 4, 5, 6]
+    assert rows == rows_but_timing(tmp_path / "whole")
+    assert rows[-1]["loss/critic"] != "" and rows[1]["eval_return"] != ""
+    assert checkpoint_names(out) == ["ckpt_4.pt", "ckpt_6.pt"]
+    mine, theirs = (ckpt.load_checkpoint(f / "highlevel.pt") for f in (out, tmp_path / "whole"))
+    assert mine["epoch"] == theirs["epoch"] == 6
+    for key, t in theirs["highlevel"]["modules"].items():
+        assert torch.equal(mine["highlevel"]["modules"][key], t), key
+    # TensorBoard shows every epoch once, with the values of metrics.csv
+    scalars = tensorboard_scalars(out, "return")
+    assert sorted(scalars) == [400 * e for e in range(1, 7)]
+    assert all(len(v) == 1 and math.isclose(v[0], float(r["return"]), rel_tol=1e-6)
+               for (_, v), r in zip(sorted(scalars.items()), rows))
+
+
+def test_a_corrupted_newest_checkpoint_falls_back_to_the_previous_one(gisd_skills, tmp_path, capsys):
+    cfg = small_config(gisd_skills, steps=1200, checkpoint_every=1)  # 3 epochs, a checkpoint after each
+    out = tmp_path / "ds"
+    ds = Downstream(cfg, out, skills=gisd_skills)
+    ds.train()
+    ds.close()
+    before = rows_but_timing(out)
+    assert checkpoint_names(out) == ["ckpt_2.pt", "ckpt_3.pt"]
+    data = (out / "ckpt_3.pt").read_bytes()
+    (out / "ckpt_3.pt").write_bytes(data[: len(data) // 2])  # cut short, as by a full disk
+
+    ds = Downstream(cfg, out, skills=gisd_skills, resume=True)
+    err = capsys.readouterr().err
+    assert "ckpt_3.pt is truncated" in err and "falling back to the previous checkpoint" in err, err
+    assert ds.resumed_from == out / "ckpt_2.pt" and ds.epoch == 2 and len(read_csv(out / "metrics.csv")) == 2
+    ds.train()
+    ds.close()
+    assert rows_but_timing(out) == before
+
+    # every checkpoint unusable: refused, rather than silently starting again
+    (out / "ckpt_2.pt").write_bytes((out / "ckpt_2.pt").read_bytes()[:100])
+    (out / "ckpt_3.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(UserError, match="no usable checkpoint"):
+        Downstream(cfg, out, skills=gisd_skills, resume=True)
+
+
+def test_downstream_resume_refuses_another_config_and_continues_a_stopped_run(skill_runs, tmp_path, capsys, monkeypatch):
+    out = tmp_path / "ds"
+    line = ["downstream", str(skill_runs["gisd"]), "--task", "ant-multigoal", "--out", str(out), "--no-progress"]
+    collect = Downstream.collect_epoch
+
+    def sigterm_in_epoch_1(self):
+        if self.epoch == 0:
+            signal.raise_signal(signal.SIGTERM)
+        return collect(self)
+
+    monkeypatch.setattr(Downstream, "collect_epoch", sigterm_in_epoch_1)
+    assert main([*line, *FAST, "checkpoint_every=5", "--steps", "800"]) == 143  # FAST's --steps, overridden
+    assert "stopped by SIGTERM at epoch 1" in capsys.readouterr().out
+    assert checkpoint_names(out) == ["ckpt_1.pt"] and not (out / "transfer.json").exists()
+    monkeypatch.setattr(Downstream, "collect_epoch", collect)
+
+    assert main(line) == 2  # without --resume, a folder that holds a run is refused as before
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "already holds a downstream run" in err and "--resume" in err, err
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("a refused --resume loaded the skills")
+
+    with monkeypatch.context() as m:
+        m.setattr("gisd.downstream.hierarchical.load_skill_run", no_work)
+        for extra, field in ((["--k", "10"], "k"), (["--set", "hidden=32,32"], "hidden"), (["--seed", "3"], "seed"),
+                             (["--goal-quadrant", "2"], "goal_quadrant")):
+            assert main([*line, "--resume", *extra]) == 2, extra
+            err = capsys.readouterr().err.strip()
+            assert len(err.splitlines()) == 1 and "was made with another config" in err and f"{field}: " in err, err
+        assert main([*line, "--resume", "--out", str(skill_runs["gisd"])]) == 2  # a skill run is no downstream run
+        assert "holds no downstream run" in capsys.readouterr().err
+    assert len(read_csv(out / "metrics.csv")) == 1
+
+    # the saved config supplies the options; steps may change
+    assert main([*line, "--resume", "--steps", "1200"]) == 0
+    stdout = capsys.readouterr().out
+    assert "--resume: resuming from ckpt_1.pt, epoch 1 of 3" in stdout and "done: 1,200 env steps" in stdout, stdout
+    assert [int(r["epoch"]) for r in read_csv(out / "metrics.csv")] == [1, 2, 3]
+    assert json.loads((out / "config.json").read_text())["steps"] == 1200
+    assert (out / "highlevel.pt").is_file() and (out / "transfer.json").is_file()
+    assert main([*line, "--resume"]) == 0  # a finished run: nothing left to train
+    assert [int(r["epoch"]) for r in read_csv(out / "metrics.csv")] == [1, 2, 3]
+
+
+def test_the_transition_buffer_comes_back_as_saved_or_in_order_at_another_capacity():
+    def episodes(start, n):  # n transitions of one episode, numbered from `start`
+        obs = [np.full((1, 3), start + h, np.float64) for h in range(n + 1)]
+        return SemiMDPEpisodes(obs=obs, actions=np.zeros((1, n, 2), np.float32), skills=np.zeros((1, n, 2), np.float32),
+                               rewards=np.arange(start, start + n, dtype=np.float64)[None], skill_trace=np.zeros((1, n, 2)),
+                               xy=np.zeros((1, n + 1, 2)))
+
+    buf = TransitionBuffer(5, np.zeros(3), 2)
+    buf.add_episodes(episodes(0, 7))  # wrapped: slots hold 5, 6, 2, 3, 4
+    state = buf.state_dict()
+    same = TransitionBuffer(5, np.zeros(3), 2)
+    same.load_state_dict(state)
+    assert (same.size, same.pos) == (5, 2)
+    np.testing.assert_array_equal(same.reward, [5, 6, 2, 3, 4])
+    np.testing.assert_array_equal(same.obs[None][:, 0], [5, 6, 2, 3, 4])
+    larger = TransitionBuffer(8, np.zeros(3), 2)
+    larger.load_state_dict(state)
+    assert (larger.size, larger.pos) == (5, 5)
+    np.testing.assert_array_equal(larger.reward[:5], [2, 3, 4, 5, 6])
+    np.testing.assert_array_equal(larger.next_obs[None][:5, 0], [3, 4, 5, 6, 7])
+    smaller = TransitionBuffer(3, np.zeros(3), 2)
+    smaller.load_state_dict(state)
+    assert (smaller.size, smaller.pos) == (3, 0)
+    np.testing.assert_array_equal(smaller.reward, [4, 5, 6])
+    with pytest.raises(UserError, match="shape"):
+        TransitionBuffer(5, np.zeros(4), 2).load_state_dict(state)

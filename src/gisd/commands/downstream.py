@@ -1,7 +1,11 @@
-"""`gisd downstream`: train a high-level policy over a skill run's frozen skills on a goal-reaching task."""
+"""`gisd downstream`: train a high-level policy over a skill run's frozen skills on a goal-reaching task.
+
+The run checkpoints as it goes and on SIGINT/SIGTERM (exit code 130/143); `--resume` continues it from its
+last usable checkpoint, with the options of its saved config, and refuses a folder made with another config."""
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -19,11 +23,18 @@ def register(sub) -> None:
     p = sub.add_parser("downstream", help="train a high-level SAC that picks a skill every K steps (METRA's downstream protocol)",
                        description="Train a high-level policy π^h(z | s, goal) over the frozen skill policy of RUN; "
                                    "equivariant over GISD skills, plain SAC over METRA's. Writes config.json, metrics.csv, "
-                                   "tb/, highlevel.pt and transfer.json (per-quadrant returns) into --out.")
+                                   "tb/ and checkpoints ckpt_<epoch>.pt (every checkpoint_every epochs, at the end, and "
+                                   "on SIGINT/SIGTERM, after which it exits with 130/143) into --out, and at the end "
+                                   "highlevel.pt and transfer.json (per-quadrant returns). --resume continues a run "
+                                   "from its last checkpoint exactly as if it had not stopped.")
     p.add_argument("run", type=Path, metavar="RUN", help="a skill run folder made by `gisd train`")
     p.add_argument("--task", required=True, choices=list(TASKS),
                    help="ant-multigoal (needs ant skills) or quadruped-goal (needs quadruped skills)")
     p.add_argument("--out", type=Path, required=True, help="folder for the downstream run")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from its last usable checkpoint (starts it if --out holds no run "
+                        "yet); options left out come from its config.json, and only --steps, --device, "
+                        "--no-progress and torch_threads may differ from it")
     p.add_argument("--steps", type=_positive_int, help="low-level environment steps of training (default 100,000)")
     p.add_argument("--k", type=_positive_int, help="low-level steps per high-level step (default 25)")
     p.add_argument("--seed", type=_seed)
@@ -35,15 +46,24 @@ def register(sub) -> None:
     p.add_argument("--device", help="auto (default), cpu, cuda, cuda:N")
     p.add_argument("--fourier-figure", action="store_true", help="also draw fourier_skills.png (GISD skills only)")
     p.add_argument("--set", dest="overrides", nargs="+", default=[], metavar="KEY=VALUE",
-                   help="override any downstream config field (e.g. hidden=512,512 lr=1e-4 num_envs=4)")
+                   help="override any downstream config field (e.g. hidden=512,512 lr=1e-4 num_envs=4 checkpoint_every=5)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=run)
 
 
 def resolve_config(args):
+    """The defaults (on --resume: the run's saved config, where --out holds one), then the explicit options."""
     from gisd.downstream.hierarchical import DownstreamConfig
 
-    cfg = DownstreamConfig(run=str(args.run.resolve()), task=args.task)
+    saved = args.out / "config.json"
+    if args.resume and saved.is_file():
+        try:
+            base = DownstreamConfig.load(saved)
+        except UserError as exc:
+            raise UserError(f"--resume: {args.out} holds no downstream run: {exc}") from None
+    else:
+        base = DownstreamConfig()
+    cfg = dataclasses.replace(base, run=str(args.run.resolve()), task=args.task)
     changes = {k: getattr(args, k) for k in ("steps", "k", "seed", "device", "high_level") if getattr(args, k) is not None}
     if args.goal_quadrant is not None:
         changes["goal_quadrant"] = QUADRANT_CHOICES[args.goal_quadrant]
@@ -51,8 +71,6 @@ def resolve_config(args):
         key, value = parse_override(cfg, item)
         changes[key] = value
     changes["progress"] = not args.no_progress and sys.stderr.isatty()
-    import dataclasses
-
     cfg = dataclasses.replace(cfg, **changes)
     cfg.validate()
     return cfg
@@ -60,21 +78,29 @@ def resolve_config(args):
 
 def run(args) -> int:
     from gisd.downstream.hierarchical import Downstream
+    from gisd.training.trainer import STOP_EXIT_CODES
 
     import torch
 
     cfg = resolve_config(args)
     torch.set_num_threads(cfg.torch_threads)
-    ds = Downstream(cfg, args.out)
+    ds = Downstream(cfg, args.out, resume=args.resume)
     try:
         if args.fourier_figure and ds.skills.space is None:
             raise UserError(f"--fourier-figure needs GISD skills; {args.run} is a {ds.skills.config.algo} run")
+        if args.resume:
+            start = (f"resuming from {ds.resumed_from.name}, epoch {ds.epoch} of {ds.epochs}" if ds.resumed_from
+                     else "no checkpoint yet: starting from epoch 0" if ds.resume else "no run there yet: starting it")
+            print(f"--resume: {start}", flush=True)
         print(f"downstream folder: {args.out}  ({cfg.task} over {ds.skills.config.algo} skills of {args.run}, epoch "
               f"{ds.skills.epoch}; {'equivariant' if ds.equivariant else 'plain'} high-level SAC, K = {cfg.k}, goals "
               f"{'everywhere' if not cfg.goal_quadrant else f'in quadrant {cfg.goal_quadrant}'}, {cfg.steps:,} steps, "
               f"device {ds.device})", flush=True)
         last = ds.train()
-        print(f"done: {ds.env_steps:,} env steps, return {last['return']:.1f} (last epoch), "
+        if ds.stopped_by:
+            print(f"stopped by {ds.stopped_by} at epoch {ds.epoch}, checkpoint written; continue with --resume", flush=True)
+            return STOP_EXIT_CODES.get(ds.stopped_by, 1)
+        print(f"done: {ds.env_steps:,} env steps, return {last.get('return', float('nan')):.1f} (last epoch), "
               f"deterministic {last.get('eval_return', float('nan')):.1f}; metrics {args.out / 'metrics.csv'}", flush=True)
         result = ds.transfer()
         per = ", ".join(f"{q}: {v['return']:.1f} ± {v['stderr']:.1f}" for q, v in result["quadrants"].items())

@@ -19,15 +19,31 @@ no data from there (`evaluate_transfer`). METRA's skills carry no representation
 
 One epoch collects `num_envs` task episodes side by side (one batched high-level call every K steps, one
 batched skill-policy call every step), then takes `grad_steps` SAC updates (METRA: 8 episodes, 50 updates).
+
+The run folder holds config.json, metrics.csv (one row per epoch), TensorBoard events (tb/), checkpoints
+(ckpt_<epoch>.pt, the newest `keep_checkpoints` kept), and at the end highlevel.pt (the trained policy,
+read by `load_downstream`) and transfer.json. A checkpoint is written atomically every `checkpoint_every`
+epochs, after the last one, and at the end of the epoch during which a SIGINT or SIGTERM arrived (the run
+then stops; `gisd downstream` exits with 130 or 143). It holds what the run carries from one epoch to the
+next: the high-level SAC (networks, targets, optimisers, α), the transition buffer's filled part, the
+numpy generator that samples the batches, torch's RNG state (exploration noise, the SAC updates), the
+counters and the config. Nothing else needs saving: the training episodes are reset with seeds derived
+from (seed, epoch), every evaluation with fixed seeds, the task environments draw all their randomness
+(start pose, goals) at reset, and the skill policy acts deterministically. So `--resume` continues a CPU
+run exactly as `gisd train --resume` does (`gisd.training.trainer`): from the newest usable checkpoint (an
+unreadable one is reported and the previous one used), with the metrics rows and TensorBoard events past
+it dropped; a stopped-and-resumed run writes the rows of an uninterrupted one, `sps` and `wall_time` aside.
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import json
 import math
 import time
+from contextlib import suppress
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,6 +62,16 @@ from gisd.groups import FourierSpace, Representation, direct_sum
 from gisd.nn import FlipEquivariantCNN, PixelEncoder, tanh_gaussian_sample
 from gisd.training import checkpoint as ckpt
 from gisd.training.config import Config
+from gisd.training.trainer import (
+    MetricsLog,
+    _config_changes,
+    _owned,
+    _rng_state_from,
+    _rng_state_to,
+    _writing,
+    restore_newest,
+    stop_signals,
+)
 
 # ---------------------------------------------------------------------------------------- tasks
 # The signs of (x, y) in each quadrant, counter-clockwise from (+, +): a quarter turn maps quadrant q to q + 1.
@@ -508,6 +534,42 @@ class TransitionBuffer:
         return {"obs": pick(self.obs), "next_obs": pick(self.next_obs), "action": to_tensor(self.action[idx], device),
                 "reward": to_tensor(self.reward[idx], device)}
 
+    def _stores(self) -> dict[str, np.ndarray]:
+        """Every array, by a flat name ("obs", or "obs/pixels" for dict observations)."""
+        out = {}
+        for name, store in (("obs", self.obs), ("next_obs", self.next_obs)):
+            out.update({name if k is None else f"{name}/{k}": v for k, v in store.items()})
+        return {**out, "action": self.action, "reward": self.reward}
+
+    def state_dict(self) -> dict:
+        """The filled slots as tensors viewing the buffer's own memory, the ring position and the capacity."""
+        n = self.size
+        return {"arrays": {name: torch.from_numpy(v[:n]) for name, v in self._stores().items()},
+                "size": n, "pos": self.pos, "capacity": self.capacity}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore a saved buffer. At the saved capacity the slots come back as they were (batches then sample
+        the same transitions); at another capacity (a resumed run with more `steps` gets a larger buffer) the
+        newest transitions come back in the order they were added, as a buffer of this capacity holds them."""
+        n, pos, capacity = int(state["size"]), int(state["pos"]), int(state["capacity"])
+        if not (0 <= n <= capacity and 0 <= pos < max(capacity, 1)):
+            raise UserError(f"the saved transition buffer is inconsistent (size {n}, position {pos}, capacity {capacity})")
+        ours, saved = self._stores(), state["arrays"]
+        if set(saved) != set(ours):
+            raise UserError(f"the saved transition buffer holds {sorted(saved)}, this run's {sorted(ours)}")
+        for name, v in ours.items():
+            if tuple(saved[name].shape) != (n, *v.shape[1:]):
+                raise UserError(f"the saved transition buffer's {name} have shape {tuple(saved[name].shape)}, "
+                                f"this run's hold {(n, *v.shape[1:])}")
+        if capacity == self.capacity:
+            order, self.size, self.pos = np.arange(n), n, pos
+        else:
+            order = np.arange(n) if n < capacity else np.roll(np.arange(n), -pos)  # oldest first
+            order = order[max(0, n - self.capacity):]
+            self.size, self.pos = len(order), len(order) % self.capacity
+        for name, v in ours.items():
+            v[:len(order)] = saved[name].numpy()[order]
+
 
 # ---------------------------------------------------------------------------------------- configuration
 @dataclass
@@ -555,6 +617,10 @@ class DownstreamConfig:
     """Episodes per quadrant in the final transfer evaluation (transfer.json)."""
     torch_threads: int = 1
     """CPU threads for torch: small networks gain little from more, and cores shared with other runs lose a lot."""
+    checkpoint_every: int = 10
+    """Write a checkpoint (ckpt_<epoch>.pt) every this many epochs; also after the last and on SIGINT/SIGTERM."""
+    keep_checkpoints: int = 2
+    """Checkpoints kept in the folder (the newest); older ones are deleted."""
     progress: bool = True
 
     def validate(self) -> None:
@@ -564,7 +630,7 @@ class DownstreamConfig:
         if self.goal_quadrant not in (0, 1, 2, 3, 4):
             raise UserError(f"goal_quadrant must be 0 (everywhere) or 1-4, got {self.goal_quadrant}")
         for name in ("steps", "k", "num_envs", "grad_steps", "buffer_size", "batch_size", "eval_every", "eval_episodes",
-                     "transfer_episodes", "torch_threads"):
+                     "transfer_episodes", "torch_threads", "checkpoint_every", "keep_checkpoints"):
             if getattr(self, name) < 1:
                 raise UserError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.learning_starts < 0:
@@ -587,6 +653,32 @@ class DownstreamConfig:
         if unknown:
             raise UserError(f"unknown downstream config field(s) {unknown}")
         return cls(**{**d, "hidden": tuple(d.get("hidden", cls.hidden))})
+
+    @classmethod
+    def load(cls, path) -> "DownstreamConfig":
+        """The config a downstream run saved (its config.json); UserError if missing or not a downstream config."""
+        path = Path(path)
+        try:
+            d = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise UserError(f"{path} not found: not a downstream run folder") from None
+        except json.JSONDecodeError as exc:
+            raise UserError(f"{path} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+        if not isinstance(d, dict):
+            raise UserError(f"{path} is not a downstream config (not a JSON object)")
+        try:
+            return cls.from_dict(d)
+        except (UserError, TypeError) as exc:
+            raise UserError(f"{path} is not a downstream config ({exc})") from None
+
+
+# fields a resumed run may change: train longer, on another device or with other threads, with or without a bar
+RESUMABLE_CHANGES = ("steps", "device", "torch_threads", "progress")
+
+
+def config_changes(mine: dict, theirs: dict) -> str:
+    """The fields (other than RESUMABLE_CHANGES) where two downstream configs differ, as text; empty when equal."""
+    return _config_changes({k: v for k, v in mine.items() if k not in RESUMABLE_CHANGES}, theirs)
 
 
 def quadrant_label(q: int) -> str:
@@ -642,6 +734,20 @@ METRIC_FIELDS = ["epoch", "env_steps", "episodes", "return", "return_std", "eval
                  "loss/critic", "loss/actor", "loss/alpha", "alpha", "q", "entropy"]
 
 
+class DownstreamMetricsLog(MetricsLog):
+    """The skill trainer's `MetricsLog` (a cut-short last row is left out, rows past a checkpoint dropped on
+    resume, each row on disk before the checkpoint that counts it) with the downstream columns."""
+
+    fields = METRIC_FIELDS
+
+    def start(self) -> None:
+        """A fresh metrics.csv: the header only."""
+        buf = io.StringIO()
+        csv.DictWriter(buf, fieldnames=self.fields).writeheader()
+        with _writing(self.path):
+            ckpt.atomic_write_text(self.path, buf.getvalue())
+
+
 def uses_equivariant_high_level(cfg: DownstreamConfig, skills: SkillRun) -> bool:
     if cfg.high_level == "plain":
         return False
@@ -653,13 +759,24 @@ def uses_equivariant_high_level(cfg: DownstreamConfig, skills: SkillRun) -> bool
 
 
 class Downstream:
-    """A downstream run: the frozen skills of `cfg.run`, the task envs, the high-level SAC, its folder `out`."""
+    """A downstream run: the frozen skills of `cfg.run`, the task envs, the high-level SAC, its folder `out`.
 
-    def __init__(self, cfg: DownstreamConfig, out: Path | None = None, *, skills: SkillRun | None = None):
+    :param resume: continue the run in `out` from its newest usable checkpoint (a folder that holds no run
+        yet starts one); a folder made with another config (RESUMABLE_CHANGES aside) is refused before
+        the skills are loaded.
+    :ivar resumed_from: the checkpoint the run continued from (None for a fresh start).
+    :ivar stopped_by: the signal that stopped `train` early ("SIGINT", "SIGTERM"), else None.
+    """
+
+    def __init__(self, cfg: DownstreamConfig, out: Path | None = None, *, skills: SkillRun | None = None,
+                 resume: bool = False):
         from gisd.training.trainer import resolve_device
 
         cfg.validate()
         self.cfg, self.out = cfg, Path(out) if out is not None else None
+        if resume and self.out is None:
+            raise UserError("--resume needs --out, the downstream folder to continue")
+        self.resume = resume and self._check_resumable()
         self.task = task_named(cfg.task)
         self.device = resolve_device(cfg.device)
         self.skills = skills or load_skill_run(cfg.run, self.device)
@@ -682,22 +799,95 @@ class Downstream:
         per_epoch = cfg.num_envs * math.ceil(self.envs.horizon / cfg.k)
         self.buffer = TransitionBuffer(min(cfg.buffer_size, self.epochs * per_epoch),
                                        self.envs.observation_space.sample(), D)
+        self.metrics = DownstreamMetricsLog(self.out / "metrics.csv") if self.out is not None else None
         self.epoch, self.env_steps, self.wall_time = 0, 0, 0.0
+        self.resumed_from: Path | None = None
+        self.stopped_by: str | None = None
+        if self.resume:
+            self._restore()
 
     # ---------------------------------------------------------------- folder
+    def _check_resumable(self) -> bool:
+        """Whether `out` holds a downstream run made with this config (False: none yet); UserError if it
+        holds another run, or a finished one that has no checkpoint to continue from."""
+        if self.out.exists() and not self.out.is_dir():
+            raise UserError(f"--resume: {self.out} is not a folder")
+        cfg_path = self.out / "config.json"
+        if not cfg_path.exists():
+            return False
+        try:
+            saved = DownstreamConfig.load(cfg_path)
+        except UserError as exc:
+            raise UserError(f"--resume: {self.out} holds no downstream run: {exc}") from None
+        diff = config_changes(self.cfg.to_dict(), saved.to_dict())
+        if diff:
+            raise UserError(f"--resume: {self.out} was made with another config ({diff})")
+        if not ckpt.checkpoint_paths(self.out) and (self.out / "highlevel.pt").exists():
+            raise UserError(f"--resume: {self.out} holds a finished run without checkpoints to continue from; "
+                            "choose another --out")
+        return True
+
     def prepare_folder(self) -> None:
-        if (self.out / "config.json").exists():
-            raise UserError(f"{self.out} already holds a downstream run; choose another --out")
+        """Create the run folder (config.json, an empty metrics.csv); a resumed run updates config.json,
+        where only RESUMABLE_CHANGES can differ."""
+        if not self.resume and (self.out / "config.json").exists():
+            raise UserError(f"{self.out} already holds a downstream run; pass --resume to continue it or choose another --out")
         try:
             self.out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise UserError(f"cannot write to {self.out}: {exc.strerror or exc}") from None
         ckpt.atomic_write_text(self.out / "config.json", json.dumps(self.cfg.to_dict(), indent=2) + "\n")
+        if not self.resume:
+            self.metrics.start()
+
+    def _restore(self) -> None:
+        self.resumed_from = restore_newest(self.out, self._apply)
+        self.metrics.truncate_after(self.epoch)
+
+    def _apply(self, state: dict, path: Path) -> None:
+        try:
+            diff = config_changes(self.cfg.to_dict(), dict(state["config"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise UserError(f"checkpoint {path} does not fit this run (no config: {type(exc).__name__})") from None
+        if diff:
+            raise UserError(f"checkpoint {path} belongs to a run with another config ({diff})")
+        try:
+            self.agent.load_training_state(_owned(state["highlevel"]))
+            self.buffer.load_state_dict(state["buffer"])
+            self.rng.bit_generator.state = _rng_state_from(state["numpy_rng"])
+            torch.set_rng_state(state["torch_rng"])
+            cuda_rng = state.get("cuda_rng")
+            if cuda_rng and torch.cuda.is_available() and len(cuda_rng) == torch.cuda.device_count():
+                torch.cuda.set_rng_state_all(cuda_rng)
+            self.epoch, self.env_steps, self.wall_time = int(state["epoch"]), int(state["env_steps"]), float(state["wall_time"])
+        except UserError as exc:  # the buffer's shapes
+            raise UserError(f"checkpoint {path} does not fit this run ({exc})") from None
+        except (KeyError, IndexError, TypeError, ValueError, RuntimeError, AttributeError) as exc:
+            raise UserError(f"checkpoint {path} does not fit this run ({type(exc).__name__}: "
+                            f"{str(exc).splitlines()[0][:160] if str(exc) else ''})") from None
+
+    def save_checkpoint(self) -> Path:
+        """ckpt_<epoch>.pt, written atomically: everything `--resume` needs to continue exactly."""
+        path = self.out / f"ckpt_{self.epoch}.pt"
+        payload = {
+            "highlevel": self.agent.training_state(), "buffer": self.buffer.state_dict(),
+            "numpy_rng": _rng_state_to(self.rng.bit_generator.state), "torch_rng": torch.get_rng_state(),
+            "epoch": self.epoch, "env_steps": self.env_steps, "wall_time": self.wall_time, "config": self.cfg.to_dict(),
+            "equivariant": self.equivariant,
+        }
+        if self.device.type == "cuda":
+            payload["cuda_rng"] = torch.cuda.get_rng_state_all()
+        with _writing(path):
+            ckpt.save_checkpoint(path, payload)
+            ckpt.rotate(self.out, self.cfg.keep_checkpoints)
+        return path
 
     def save(self) -> Path:
+        """highlevel.pt, the trained policy that `load_downstream` reads."""
         path = self.out / "highlevel.pt"
-        ckpt.save_checkpoint(path, {"highlevel": self.agent.training_state(), "config": self.cfg.to_dict(),
-                                    "equivariant": self.equivariant, "epoch": self.epoch, "env_steps": self.env_steps})
+        with _writing(path):
+            ckpt.save_checkpoint(path, {"highlevel": self.agent.training_state(), "config": self.cfg.to_dict(),
+                                        "equivariant": self.equivariant, "epoch": self.epoch, "env_steps": self.env_steps})
         return path
 
     # ---------------------------------------------------------------- one epoch
@@ -718,17 +908,19 @@ class Downstream:
         return {key: float(torch.stack(v).mean()) for key, v in acc.items()}
 
     def train(self) -> dict:
-        """Train for `cfg.steps`, logging to metrics.csv and TensorBoard; returns the last row."""
+        """Train until `cfg.steps`, logging to metrics.csv and TensorBoard and checkpointing, then write
+        highlevel.pt; a stop signal ends it after the current epoch with a checkpoint and `stopped_by` set
+        (no highlevel.pt). Returns the last row (a run with nothing left to train: the last one logged)."""
         from torch.utils.tensorboard import SummaryWriter
 
         self.prepare_folder()
-        writer = SummaryWriter(str(self.out / "tb"))
-        bar = _progress(self.cfg, self.epochs * self.steps_per_epoch)
+        # a resumed run drops the events logged after its checkpoint (the rows it is about to redo)
+        with _writing(self.out / "tb"):
+            writer = SummaryWriter(str(self.out / "tb"), purge_step=self.env_steps + 1 if self.resume else None)
+        bar = _progress(self.cfg, self.epochs * self.steps_per_epoch, self.env_steps)
         last: dict = {}
         try:
-            with open(self.out / "metrics.csv", "w", newline="") as f:
-                log = csv.DictWriter(f, fieldnames=METRIC_FIELDS, extrasaction="ignore")
-                log.writeheader()
+            with stop_signals() as sig:
                 while self.epoch < self.epochs:
                     t0 = time.perf_counter()
                     ep = self.collect_epoch()
@@ -742,21 +934,43 @@ class Downstream:
                     dt = time.perf_counter() - t0
                     self.wall_time += dt
                     row.update(sps=round(self.steps_per_epoch / dt, 1), wall_time=round(self.wall_time, 2))
-                    log.writerow({key: ("" if row.get(key) is None else row[key]) for key in METRIC_FIELDS})
-                    f.flush()
-                    for key, v in row.items():
-                        if key not in ("epoch", "env_steps"):
-                            writer.add_scalar(key, v, self.env_steps)
+                    self.metrics.append(row)
+                    with _writing(self.out / "tb"):
+                        for key, v in row.items():
+                            if key not in ("epoch", "env_steps"):
+                                writer.add_scalar(key, v, self.env_steps)
                     last = row
                     if bar is not None:
                         bar.update(self.steps_per_epoch)
                         bar.set_postfix(ret=f"{row['return']:.1f}")
+                    if self.epoch % self.cfg.checkpoint_every == 0 or self.epoch == self.epochs or sig["stop"]:
+                        with _writing(self.out / "tb"):
+                            writer.flush()  # the events up to the checkpoint survive a kill
+                        self.save_checkpoint()
+                    if sig["stop"]:
+                        self.stopped_by = sig["stop"]
+                        break
+        except BaseException:
+            with suppress(OSError):  # the error on its way out is the one to report
+                writer.close()
+            raise
         finally:
-            writer.close()
             if bar is not None:
                 bar.close()
-        self.save()
-        return last
+        with _writing(self.out / "tb"):
+            writer.close()
+        if self.stopped_by is None:
+            self.save()
+        return last or self.last_logged_row()
+
+    def last_logged_row(self) -> dict:
+        """The last row of metrics.csv, numbers as numbers and empty cells left out ({} when there is none)."""
+        rows = self.metrics.read() if self.metrics is not None and self.metrics.path.exists() else []
+        out: dict = {}
+        for key, v in (rows[-1].items() if rows else ()):
+            with suppress(TypeError, ValueError):
+                out[key] = int(v) if key in ("epoch", "env_steps", "episodes") else float(v)
+        return out
 
     def transfer(self) -> dict:
         """`evaluate_transfer` of the trained policy, written to transfer.json."""
@@ -774,12 +988,7 @@ class Downstream:
 def load_downstream(folder, device: str | None = None) -> Downstream:
     """A finished downstream run (config.json and highlevel.pt in `folder`), its skills and policy restored."""
     folder = Path(folder)
-    try:
-        cfg = DownstreamConfig.from_dict(json.loads((folder / "config.json").read_text()))
-    except FileNotFoundError:
-        raise UserError(f"{folder / 'config.json'} not found: not a downstream run folder") from None
-    except json.JSONDecodeError as exc:
-        raise UserError(f"{folder / 'config.json'} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    cfg = DownstreamConfig.load(folder / "config.json")
     if device is not None:
         cfg = dataclasses.replace(cfg, device=device)
     state = ckpt.load_checkpoint(folder / "highlevel.pt")
@@ -790,9 +999,9 @@ def load_downstream(folder, device: str | None = None) -> Downstream:
     return run
 
 
-def _progress(cfg: DownstreamConfig, total: int):
+def _progress(cfg: DownstreamConfig, total: int, initial: int = 0):
     if not cfg.progress:
         return None
     from tqdm import tqdm
 
-    return tqdm(total=total, unit="step", dynamic_ncols=True, desc=f"downstream/{cfg.task}")
+    return tqdm(total=total, initial=initial, unit="step", dynamic_ncols=True, desc=f"downstream/{cfg.task}")

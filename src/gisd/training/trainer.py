@@ -119,6 +119,8 @@ def build_agent(cfg: Config, obs_shape, action_dim: int, symmetry, device: torch
 class MetricsLog:
     """metrics.csv, one row per epoch; on resume, rows past the checkpoint are dropped (no duplicates)."""
 
+    fields = METRIC_FIELDS
+
     def __init__(self, path: Path):
         self.path = path
 
@@ -128,7 +130,7 @@ class MetricsLog:
             return
         keep = [r for r in self.read() if r["epoch"] <= epoch]
         buf = io.StringIO()
-        w = csv.DictWriter(buf, fieldnames=METRIC_FIELDS, extrasaction="ignore")
+        w = csv.DictWriter(buf, fieldnames=self.fields, extrasaction="ignore")
         w.writeheader()
         w.writerows(keep)
         with _writing(self.path):
@@ -156,12 +158,32 @@ class MetricsLog:
     def append(self, row: dict) -> None:
         new = not self.path.exists() or self.path.stat().st_size == 0
         with _writing(self.path), open(self.path, "a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=METRIC_FIELDS, extrasaction="ignore")
+            w = csv.DictWriter(f, fieldnames=self.fields, extrasaction="ignore")
             if new:
                 w.writeheader()
-            w.writerow({k: ("" if row.get(k) is None else row[k]) for k in METRIC_FIELDS})
+            w.writerow({k: ("" if row.get(k) is None else row[k]) for k in self.fields})
             f.flush()
             os.fsync(f.fileno())  # on disk before the checkpoint that counts it
+
+
+def restore_newest(out: Path, apply) -> Path | None:
+    """Continue from the newest checkpoint in `out` that loads and that `apply(state, path)` accepts (it
+    raises UserError for one that does not fit), reporting each newer one refused; the checkpoint used, or
+    None when there is none yet (a run stopped before its first one starts again from epoch 0)."""
+    ckpt.remove_stale_temporaries(out)
+    refused = []
+    for path in ckpt.checkpoint_paths(out):
+        try:
+            apply(ckpt.load_checkpoint(path), path)
+        except UserError as exc:
+            refused.append(str(exc))
+            continue
+        for reason in refused:
+            print(f"warning: {reason}; falling back to the previous checkpoint", file=sys.stderr, flush=True)
+        return path
+    if refused:
+        raise UserError(f"--resume: no usable checkpoint in {out}: " + "; ".join(refused))
+    return None
 
 
 @contextmanager
@@ -266,23 +288,7 @@ class Trainer:
             raise UserError(f"cannot write to {self.out}: {exc.strerror or exc}") from None
 
     def _restore(self) -> None:
-        """Continue from the newest checkpoint that loads and fits; report each newer one that did not."""
-        ckpt.remove_stale_temporaries(self.out)
-        refused = []
-        for path in ckpt.checkpoint_paths(self.out):
-            try:
-                self._apply(ckpt.load_checkpoint(path), path)
-            except UserError as exc:
-                refused.append(str(exc))
-                continue
-            self.resumed_from = path
-            for reason in refused:
-                print(f"warning: {reason}; falling back to the previous checkpoint", file=sys.stderr, flush=True)
-            break
-        else:
-            if refused:
-                raise UserError(f"--resume: no usable checkpoint in {self.out}: " + "; ".join(refused))
-            # stopped before its first checkpoint: the run starts again from epoch 0
+        self.resumed_from = restore_newest(self.out, self._apply)
         self.metrics.truncate_after(self.epoch)
 
     def _apply(self, state: dict, path: Path) -> None:
