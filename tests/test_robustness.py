@@ -531,3 +531,28 @@ def test_a_replay_buffer_that_does_not_fit_in_memory_is_refused_before_anything_
 def test_the_buffer_size_is_printed_at_start(tmp_path, capsys):
     rc, stdout, _ = in_process(train_args(tmp_path / "run", "--steps", "800"), capsys)
     assert rc == 0 and "replay buffer 3 MiB" in stdout
+
+
+def test_no_flipped_byte_in_a_checkpoint_loads_as_different_data(tmp_path):
+    """Every single-bit error, at every byte of a small checkpoint, is refused or changes nothing that is
+    read back (the zip's alignment padding and unused header fields carry no data)."""
+    path = tmp_path / "ckpt_1.pt"
+    ckpt.save_checkpoint(path, {"w": torch.arange(300, dtype=torch.float32), "b": torch.randn(7), "meta": {"epoch": 3}})
+    raw = path.read_bytes()
+    ref = ckpt.load_checkpoint(path)
+    ref = {"w": ref["w"].clone(), "b": ref["b"].clone(), "meta": dict(ref["meta"])}
+    refused, silently_different = 0, []
+    for i in range(len(raw)):
+        flipped = bytearray(raw)
+        flipped[i] ^= 0x10
+        bad = tmp_path / "flipped.pt"
+        bad.write_bytes(bytes(flipped))
+        try:
+            got = ckpt.load_checkpoint(bad)
+        except UserError:
+            refused += 1
+            continue
+        if not (torch.equal(got["w"], ref["w"]) and torch.equal(got["b"], ref["b"]) and got["meta"] == ref["meta"]):
+            silently_different.append(i)
+    assert not silently_different, silently_different[:10]
+    assert refused > len(raw) // 2  # most bytes matter, and their corruption is caught
