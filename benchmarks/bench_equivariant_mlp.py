@@ -4,7 +4,7 @@ Ant's 29-d METRA observation (qpos[:15] ⊕ qvel[:14]) with its C4 action as `gi
 output the 2-D rot1 irrep, hidden layers 256 regular fields each, batch 256, CPU.
 Both networks run in the same process, interleaved repetition by repetition, and the medians are
 compared, so machine load affects both alike. Prints milliseconds and ratios (equivariant / plain):
-training = forward + backward + Adam step; inference = eval mode under no_grad (cached weight).
+training = forward + backward + Adam step (the library's fused Adam); inference = eval mode under no_grad (cached weight).
 
     python benchmarks/bench_equivariant_mlp.py [--reps 40] [--threads N]
 """
@@ -18,6 +18,7 @@ import time
 import torch
 from torch import nn
 
+from gisd.agents.sac import make_adam
 from gisd.envs.ant import ant_state_representation
 from gisd.groups import CyclicGroup
 from gisd.nn import EquivariantMLP
@@ -46,7 +47,7 @@ def main():
         "plain": plain_mlp([29, 1024, 1024, 2]),
         "equivariant": EquivariantMLP(rep_in, rep_out, hidden=(1024, 1024)),
     }
-    opts = {k: torch.optim.Adam(n.parameters(), lr=1e-4) for k, n in nets.items()}
+    opts = {k: make_adam(n.parameters(), 1e-4, torch.device("cpu")) for k, n in nets.items()}  # the library's (fused) Adam
     x = torch.randn(args.batch, 29)
     target = torch.randn(args.batch, 2)
 
