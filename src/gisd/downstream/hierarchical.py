@@ -64,13 +64,13 @@ from gisd.training import checkpoint as ckpt
 from gisd.training.config import Config
 from gisd.training.trainer import (
     MetricsLog,
-    _config_changes,
-    _owned,
-    _rng_state_from,
-    _rng_state_to,
-    _writing,
+    config_changes,
+    owned,
     restore_newest,
+    rng_state_from,
+    rng_state_to,
     stop_signals,
+    writing,
 )
 
 # ---------------------------------------------------------------------------------------- tasks
@@ -676,9 +676,9 @@ class DownstreamConfig:
 RESUMABLE_CHANGES = ("steps", "device", "torch_threads", "progress")
 
 
-def config_changes(mine: dict, theirs: dict) -> str:
+def downstream_config_changes(mine: dict, theirs: dict) -> str:
     """The fields (other than RESUMABLE_CHANGES) where two downstream configs differ, as text; empty when equal."""
-    return _config_changes({k: v for k, v in mine.items() if k not in RESUMABLE_CHANGES}, theirs)
+    return config_changes({k: v for k, v in mine.items() if k not in RESUMABLE_CHANGES}, theirs)
 
 
 def quadrant_label(q: int) -> str:
@@ -744,7 +744,7 @@ class DownstreamMetricsLog(MetricsLog):
         """A fresh metrics.csv: the header only."""
         buf = io.StringIO()
         csv.DictWriter(buf, fieldnames=self.fields).writeheader()
-        with _writing(self.path):
+        with writing(self.path):
             ckpt.atomic_write_text(self.path, buf.getvalue())
 
 
@@ -819,7 +819,7 @@ class Downstream:
             saved = DownstreamConfig.load(cfg_path)
         except UserError as exc:
             raise UserError(f"--resume: {self.out} holds no downstream run: {exc}") from None
-        diff = config_changes(self.cfg.to_dict(), saved.to_dict())
+        diff = downstream_config_changes(self.cfg.to_dict(), saved.to_dict())
         if diff:
             raise UserError(f"--resume: {self.out} was made with another config ({diff})")
         if not ckpt.checkpoint_paths(self.out) and (self.out / "highlevel.pt").exists():
@@ -846,15 +846,15 @@ class Downstream:
 
     def _apply(self, state: dict, path: Path) -> None:
         try:
-            diff = config_changes(self.cfg.to_dict(), dict(state["config"]))
+            diff = downstream_config_changes(self.cfg.to_dict(), dict(state["config"]))
         except (KeyError, TypeError, ValueError) as exc:
             raise UserError(f"checkpoint {path} does not fit this run (no config: {type(exc).__name__})") from None
         if diff:
             raise UserError(f"checkpoint {path} belongs to a run with another config ({diff})")
         try:
-            self.agent.load_training_state(_owned(state["highlevel"]))
+            self.agent.load_training_state(owned(state["highlevel"]))
             self.buffer.load_state_dict(state["buffer"])
-            self.rng.bit_generator.state = _rng_state_from(state["numpy_rng"])
+            self.rng.bit_generator.state = rng_state_from(state["numpy_rng"])
             torch.set_rng_state(state["torch_rng"])
             cuda_rng = state.get("cuda_rng")
             if cuda_rng and torch.cuda.is_available() and len(cuda_rng) == torch.cuda.device_count():
@@ -871,13 +871,13 @@ class Downstream:
         path = self.out / f"ckpt_{self.epoch}.pt"
         payload = {
             "highlevel": self.agent.training_state(), "buffer": self.buffer.state_dict(),
-            "numpy_rng": _rng_state_to(self.rng.bit_generator.state), "torch_rng": torch.get_rng_state(),
+            "numpy_rng": rng_state_to(self.rng.bit_generator.state), "torch_rng": torch.get_rng_state(),
             "epoch": self.epoch, "env_steps": self.env_steps, "wall_time": self.wall_time, "config": self.cfg.to_dict(),
             "equivariant": self.equivariant,
         }
         if self.device.type == "cuda":
             payload["cuda_rng"] = torch.cuda.get_rng_state_all()
-        with _writing(path):
+        with writing(path):
             ckpt.save_checkpoint(path, payload)
             ckpt.rotate(self.out, self.cfg.keep_checkpoints)
         return path
@@ -885,7 +885,7 @@ class Downstream:
     def save(self) -> Path:
         """highlevel.pt, the trained policy that `load_downstream` reads."""
         path = self.out / "highlevel.pt"
-        with _writing(path):
+        with writing(path):
             ckpt.save_checkpoint(path, {"highlevel": self.agent.training_state(), "config": self.cfg.to_dict(),
                                         "equivariant": self.equivariant, "epoch": self.epoch, "env_steps": self.env_steps})
         return path
@@ -915,7 +915,7 @@ class Downstream:
 
         self.prepare_folder()
         # a resumed run drops the events logged after its checkpoint (the rows it is about to redo)
-        with _writing(self.out / "tb"):
+        with writing(self.out / "tb"):
             writer = SummaryWriter(str(self.out / "tb"), purge_step=self.env_steps + 1 if self.resume else None)
         bar = _progress(self.cfg, self.epochs * self.steps_per_epoch, self.env_steps)
         last: dict = {}
@@ -935,7 +935,7 @@ class Downstream:
                     self.wall_time += dt
                     row.update(sps=round(self.steps_per_epoch / dt, 1), wall_time=round(self.wall_time, 2))
                     self.metrics.append(row)
-                    with _writing(self.out / "tb"):
+                    with writing(self.out / "tb"):
                         for key, v in row.items():
                             if key not in ("epoch", "env_steps"):
                                 writer.add_scalar(key, v, self.env_steps)
@@ -944,7 +944,7 @@ class Downstream:
                         bar.update(self.steps_per_epoch)
                         bar.set_postfix(ret=f"{row['return']:.1f}")
                     if self.epoch % self.cfg.checkpoint_every == 0 or self.epoch == self.epochs or sig["stop"]:
-                        with _writing(self.out / "tb"):
+                        with writing(self.out / "tb"):
                             writer.flush()  # the events up to the checkpoint survive a kill
                         self.save_checkpoint()
                     if sig["stop"]:
@@ -957,7 +957,7 @@ class Downstream:
         finally:
             if bar is not None:
                 bar.close()
-        with _writing(self.out / "tb"):
+        with writing(self.out / "tb"):
             writer.close()
         if self.stopped_by is None:
             self.save()

@@ -133,7 +133,7 @@ class MetricsLog:
         w = csv.DictWriter(buf, fieldnames=self.fields, extrasaction="ignore")
         w.writeheader()
         w.writerows(keep)
-        with _writing(self.path):
+        with writing(self.path):
             ckpt.atomic_write_text(self.path, buf.getvalue())
 
     def read(self) -> list[dict]:
@@ -157,7 +157,7 @@ class MetricsLog:
 
     def append(self, row: dict) -> None:
         new = not self.path.exists() or self.path.stat().st_size == 0
-        with _writing(self.path), open(self.path, "a", newline="") as f:
+        with writing(self.path), open(self.path, "a", newline="") as f:
             w = csv.DictWriter(f, fieldnames=self.fields, extrasaction="ignore")
             if new:
                 w.writeheader()
@@ -187,7 +187,7 @@ def restore_newest(out: Path, apply) -> Path | None:
 
 
 @contextmanager
-def _writing(path: Path):
+def writing(path: Path):
     """Report a failed write (a full disk, an unwritable folder) as a one-line UserError naming the file."""
     try:
         yield
@@ -265,7 +265,7 @@ class Trainer:
         cfg_path = self.out / "config.json"
         if not cfg_path.exists():
             return False
-        diff = _config_changes(self.cfg.to_dict(), Config.load(cfg_path).to_dict())
+        diff = config_changes(self.cfg.to_dict(), Config.load(cfg_path).to_dict())
         if diff:
             raise UserError(f"--resume: {self.out} was made with another config ({diff})")
         return True
@@ -293,12 +293,12 @@ class Trainer:
 
     def _apply(self, state: dict, path: Path) -> None:
         try:
-            diff = _config_changes(self.cfg.to_dict(), dict(state["config"]))
+            diff = config_changes(self.cfg.to_dict(), dict(state["config"]))
             if diff:
                 raise UserError(f"checkpoint {path} belongs to a run with another config ({diff})")
-            self.agent.load_training_state(_owned(state["agent"]))
+            self.agent.load_training_state(owned(state["agent"]))
             self.buffer.load_state_dict(state["buffer"])
-            self.rng.bit_generator.state = _rng_state_from(state["numpy_rng"])
+            self.rng.bit_generator.state = rng_state_from(state["numpy_rng"])
             torch.set_rng_state(state["torch_rng"])
             cuda_rng = state.get("cuda_rng")
             if cuda_rng and torch.cuda.is_available() and len(cuda_rng) == torch.cuda.device_count():
@@ -314,12 +314,12 @@ class Trainer:
         path = self.out / f"ckpt_{self.epoch}.pt"
         payload = {
             "agent": self.agent.training_state(), "buffer": self.buffer.state_dict(),
-            "numpy_rng": _rng_state_to(self.rng.bit_generator.state), "torch_rng": torch.get_rng_state(),
+            "numpy_rng": rng_state_to(self.rng.bit_generator.state), "torch_rng": torch.get_rng_state(),
             "epoch": self.epoch, "env_steps": self.env_steps, "wall_time": self.wall_time, "config": self.cfg.to_dict(),
         }
         if self.device.type == "cuda":
             payload["cuda_rng"] = torch.cuda.get_rng_state_all()
-        with _writing(path):
+        with writing(path):
             ckpt.save_checkpoint(path, payload)
             ckpt.rotate(self.out, self.cfg.keep_checkpoints)
         return path
@@ -390,7 +390,7 @@ class Trainer:
         out = {"coverage": coverage(xy), "coverage_frac": region_coverage(xy, region) if region is not None else None}
         from gisd.evaluation.plots import plot_skills
 
-        with _writing(self.out / "skills.png"):
+        with writing(self.out / "skills.png"):
             plot_skills(xy, z, self.out / "skills.png", title=f"{self.cfg.algo} on {self.cfg.env}, {self.env_steps:,} env steps",
                         region=region, walls=self.walls)
         return out
@@ -404,7 +404,7 @@ class Trainer:
         from torch.utils.tensorboard import SummaryWriter
 
         # a resumed run drops the events logged after its checkpoint (the rows it is about to redo)
-        with _writing(self.out / "tb"):
+        with writing(self.out / "tb"):
             writer = SummaryWriter(str(self.out / "tb"), purge_step=self.env_steps + 1 if self.resume else None)
         bar = _progress(cfg, total_epochs * steps_per_epoch, self.env_steps)
         last = {}
@@ -424,7 +424,7 @@ class Trainer:
                     row.update(sps=round(steps_per_epoch / dt, 1), wall_time=round(self.wall_time, 2))
                     check_finite({k: v for k, v in row.items() if isinstance(v, float)}, self.env_steps)
                     self.metrics.append(row)
-                    with _writing(self.out / "tb"):
+                    with writing(self.out / "tb"):
                         for k, v in row.items():
                             if isinstance(v, (int, float)) and k not in ("epoch", "env_steps"):
                                 writer.add_scalar(k, v, self.env_steps)
@@ -433,7 +433,7 @@ class Trainer:
                         bar.update(steps_per_epoch)
                         bar.set_postfix(sps=row["sps"], coverage=row.get("coverage", last.get("coverage")))
                     if self.epoch % cfg.checkpoint_every == 0 or self.epoch == total_epochs or sig["stop"]:
-                        with _writing(self.out / "tb"):
+                        with writing(self.out / "tb"):
                             writer.flush()  # the events up to the checkpoint survive a kill
                         self.save_checkpoint()
                     if sig["stop"]:
@@ -446,7 +446,7 @@ class Trainer:
         finally:
             if bar is not None:
                 bar.close()
-        with _writing(self.out / "tb"):
+        with writing(self.out / "tb"):
             writer.close()
         return last
 
@@ -493,20 +493,20 @@ def check_seed(seed: int) -> None:
         raise UserError(f"seed must be in [0, 2**32), got {seed}")
 
 
-def _config_changes(mine: dict, theirs: dict) -> str:
+def config_changes(mine: dict, theirs: dict) -> str:
     """The fields (other than RESUMABLE_CHANGES) where two configs differ, as text; empty when they agree."""
     diff = sorted(k for k in mine if k not in RESUMABLE_CHANGES and mine[k] != theirs.get(k))
     return ", ".join(f"{k}: {theirs.get(k)!r} there, {mine[k]!r} here" for k in diff[:4])
 
 
-def _owned(state):
+def owned(state):
     """A copy of a loaded state whose tensors no longer map the checkpoint file (rotation deletes it)."""
     if isinstance(state, torch.Tensor):
         return state.clone()
     if isinstance(state, dict):
-        return {k: _owned(v) for k, v in state.items()}
+        return {k: owned(v) for k, v in state.items()}
     if isinstance(state, (list, tuple)):
-        return type(state)(_owned(v) for v in state)
+        return type(state)(owned(v) for v in state)
     return state
 
 
@@ -515,13 +515,13 @@ def _episode_seed(seed: int, epoch: int) -> int:
     return (seed * 1_000_003 + epoch) % 2**31
 
 
-def _rng_state_to(state: dict) -> dict:
+def rng_state_to(state: dict) -> dict:
     """numpy's PCG64 state as plain ints and strings (it is already; big ints become strings for safe loading)."""
     return {"bit_generator": state["bit_generator"], "state": str(state["state"]["state"]), "inc": str(state["state"]["inc"]),
             "has_uint32": state["has_uint32"], "uinteger": state["uinteger"]}
 
 
-def _rng_state_from(saved: dict) -> dict:
+def rng_state_from(saved: dict) -> dict:
     return {"bit_generator": saved["bit_generator"], "state": {"state": int(saved["state"]), "inc": int(saved["inc"])},
             "has_uint32": saved["has_uint32"], "uinteger": saved["uinteger"]}
 
