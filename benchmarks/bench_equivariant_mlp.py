@@ -4,7 +4,7 @@ Ant's 29-d METRA observation (qpos[:15] ⊕ qvel[:14]) with its C4 action as `gi
 output the 2-D rot1 irrep, hidden layers 256 regular fields each, batch 256, CPU.
 Both networks run in the same process, interleaved repetition by repetition, and the medians are
 compared, so machine load affects both alike. Prints milliseconds and ratios (equivariant / plain):
-training = forward + backward + Adam step (the library's fused Adam); inference = eval mode under no_grad (cached weight).
+training = forward + backward + Adam step (the library's fused Adam, and torch's per-tensor one); inference = eval mode under no_grad (cached weight).
 
     python benchmarks/bench_equivariant_mlp.py [--reps 40] [--threads N]
 """
@@ -47,24 +47,29 @@ def main():
         "plain": plain_mlp([29, 1024, 1024, 2]),
         "equivariant": EquivariantMLP(rep_in, rep_out, hidden=(1024, 1024)),
     }
-    opts = {k: make_adam(n.parameters(), 1e-4, torch.device("cpu")) for k, n in nets.items()}  # the library's (fused) Adam
+    # the library's fused Adam, and torch's default per-tensor Adam (which costs the plain MLP's 4x more
+    # parameters more, so it flatters the ratio)
+    opts = {"fused": {k: make_adam(n.parameters(), 1e-4, torch.device("cpu")) for k, n in nets.items()},
+            "per-tensor": {k: torch.optim.Adam(n.parameters(), lr=1e-4, foreach=False) for k, n in nets.items()}}
     x = torch.randn(args.batch, 29)
     target = torch.randn(args.batch, 2)
 
-    def train_step(name):
+    def train_step(name, adam):
         nets[name].train()
         loss = ((nets[name](x) - target) ** 2).mean()
-        opts[name].zero_grad(set_to_none=True)
+        opts[adam][name].zero_grad(set_to_none=True)
         loss.backward()
-        opts[name].step()
+        opts[adam][name].step()
 
     def infer_step(name):
         nets[name].eval()
         with torch.no_grad():
             nets[name](x)
 
-    times = {(phase, k): [] for phase in ("train", "infer") for k in nets}
-    for phase, step in (("train", train_step), ("infer", infer_step)):
+    phases = {"train fused": lambda k: train_step(k, "fused"), "train per-tensor": lambda k: train_step(k, "per-tensor"),
+              "infer": infer_step}
+    times = {(phase, k): [] for phase in phases for k in nets}
+    for phase, step in phases.items():
         for k in nets:  # warm-up: allocator, caches
             for _ in range(3):
                 step(k)
@@ -77,7 +82,8 @@ def main():
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, batch {args.batch}, {args.reps} interleaved reps (median)")
     print(f"parameters: plain {sum(p.numel() for p in nets['plain'].parameters()):,}, "
           f"equivariant {sum(p.numel() for p in nets['equivariant'].parameters()):,}")
-    for phase, label, goal in (("train", "training (fwd+bwd+Adam)", 1.3), ("infer", "inference (eval, no_grad)", 1.05)):
+    for phase, label, goal in (("train fused", "training, fused Adam", 1.3), ("train per-tensor", "training, per-tensor Adam", 1.3),
+                               ("infer", "inference (eval, no_grad)", 1.05)):
         plain = statistics.median(times[phase, "plain"]) * 1e3
         equi = statistics.median(times[phase, "equivariant"]) * 1e3
         print(f"{label:27s} plain {plain:7.2f} ms   equivariant {equi:7.2f} ms   ratio {equi / plain:5.2f}  (target ≤ {goal})")
