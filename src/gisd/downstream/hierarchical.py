@@ -65,6 +65,7 @@ from gisd.training.config import Config
 from gisd.training.trainer import (
     MetricsLog,
     config_changes,
+    end_epoch,
     owned,
     restore_newest,
     rng_state_from,
@@ -934,21 +935,11 @@ class Downstream:
                     dt = time.perf_counter() - t0
                     self.wall_time += dt
                     row.update(sps=round(self.steps_per_epoch / dt, 1), wall_time=round(self.wall_time, 2))
-                    self.metrics.append(row)
-                    with writing(self.out / "tb"):
-                        for key, v in row.items():
-                            if key not in ("epoch", "env_steps"):
-                                writer.add_scalar(key, v, self.env_steps)
-                    last = row
                     if bar is not None:
                         bar.update(self.steps_per_epoch)
                         bar.set_postfix(ret=f"{row['return']:.1f}")
-                    if self.epoch % self.cfg.checkpoint_every == 0 or self.epoch == self.epochs or sig["stop"]:
-                        with writing(self.out / "tb"):
-                            writer.flush()  # the events up to the checkpoint survive a kill
-                        self.save_checkpoint()
-                    if sig["stop"]:
-                        self.stopped_by = sig["stop"]
+                    last = row
+                    if end_epoch(self, writer, row, sig, total_epochs=self.epochs, checkpoint_every=self.cfg.checkpoint_every):
                         break
         except BaseException:
             with suppress(OSError):  # the error on its way out is the one to report

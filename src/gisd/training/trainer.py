@@ -166,6 +166,25 @@ class MetricsLog:
             os.fsync(f.fileno())  # on disk before the checkpoint that counts it
 
 
+def end_epoch(run, writer, row: dict, sig: dict, *, total_epochs: int, checkpoint_every: int) -> bool:
+    """What a run (the skill trainer, a downstream run) does after each epoch: the metrics row on disk, its
+    scalars in TensorBoard, and a checkpoint when one is due (every `checkpoint_every` epochs, after the last,
+    or on a stop signal, which sets `run.stopped_by`). True when the run is to stop."""
+    run.metrics.append(row)
+    with writing(run.out / "tb"):
+        for k, v in row.items():
+            if isinstance(v, (int, float)) and k not in ("epoch", "env_steps"):
+                writer.add_scalar(k, v, run.env_steps)
+    if run.epoch % checkpoint_every == 0 or run.epoch == total_epochs or sig["stop"]:
+        with writing(run.out / "tb"):
+            writer.flush()  # the events up to the checkpoint survive a kill
+        run.save_checkpoint()
+    if sig["stop"]:
+        run.stopped_by = sig["stop"]
+        return True
+    return False
+
+
 def restore_newest(out: Path, apply) -> Path | None:
     """Continue from the newest checkpoint in `out` that loads and that `apply(state, path)` accepts (it
     raises UserError for one that does not fit), reporting each newer one refused; the checkpoint used, or
@@ -423,21 +442,11 @@ class Trainer:
                     self.wall_time += dt
                     row.update(sps=round(steps_per_epoch / dt, 1), wall_time=round(self.wall_time, 2))
                     check_finite({k: v for k, v in row.items() if isinstance(v, float)}, self.env_steps)
-                    self.metrics.append(row)
-                    with writing(self.out / "tb"):
-                        for k, v in row.items():
-                            if isinstance(v, (int, float)) and k not in ("epoch", "env_steps"):
-                                writer.add_scalar(k, v, self.env_steps)
-                    last = row
                     if bar is not None:
                         bar.update(steps_per_epoch)
                         bar.set_postfix(sps=row["sps"], coverage=row.get("coverage", last.get("coverage")))
-                    if self.epoch % cfg.checkpoint_every == 0 or self.epoch == total_epochs or sig["stop"]:
-                        with writing(self.out / "tb"):
-                            writer.flush()  # the events up to the checkpoint survive a kill
-                        self.save_checkpoint()
-                    if sig["stop"]:
-                        self.stopped_by = sig["stop"]
+                    last = row
+                    if end_epoch(self, writer, row, sig, total_epochs=total_epochs, checkpoint_every=cfg.checkpoint_every):
                         break
         except BaseException:
             with suppress(OSError):  # the error on its way out is the one to report
