@@ -66,6 +66,7 @@ from gisd.training.trainer import (
     MetricsLog,
     config_changes,
     end_epoch,
+    event_writer,
     owned,
     restore_newest,
     rng_state_from,
@@ -912,16 +913,11 @@ class Downstream:
         """Train until `cfg.steps`, logging to metrics.csv and TensorBoard and checkpointing, then write
         highlevel.pt; a stop signal ends it after the current epoch with a checkpoint and `stopped_by` set
         (no highlevel.pt). Returns the last row (a run with nothing left to train: the last one logged)."""
-        from torch.utils.tensorboard import SummaryWriter
-
         self.prepare_folder()
-        # a resumed run drops the events logged after its checkpoint (the rows it is about to redo)
-        with writing(self.out / "tb"):
-            writer = SummaryWriter(str(self.out / "tb"), purge_step=self.env_steps + 1 if self.resume else None)
         bar = _progress(self.cfg, self.epochs * self.steps_per_epoch, self.env_steps)
         last: dict = {}
         try:
-            with stop_signals() as sig:
+            with event_writer(self.out, self.env_steps if self.resume else None) as writer, stop_signals() as sig:
                 while self.epoch < self.epochs:
                     t0 = time.perf_counter()
                     ep = self.collect_epoch()
@@ -941,15 +937,9 @@ class Downstream:
                     last = row
                     if end_epoch(self, writer, row, sig, total_epochs=self.epochs, checkpoint_every=self.cfg.checkpoint_every):
                         break
-        except BaseException:
-            with suppress(OSError):  # the error on its way out is the one to report
-                writer.close()
-            raise
         finally:
             if bar is not None:
                 bar.close()
-        with writing(self.out / "tb"):
-            writer.close()
         if self.stopped_by is None:
             self.save()
         return last or self.last_logged_row()

@@ -166,6 +166,25 @@ class MetricsLog:
             os.fsync(f.fileno())  # on disk before the checkpoint that counts it
 
 
+@contextmanager
+def event_writer(out: Path, resumed_at: int | None):
+    """TensorBoard's writer for the run folder `out`. A run resumed from the checkpoint at env step
+    `resumed_at` drops the events logged after it (the epochs it is about to redo). Closed on the way out;
+    on an error, a failing close does not hide the error."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    with writing(out / "tb"):
+        writer = SummaryWriter(str(out / "tb"), purge_step=None if resumed_at is None else resumed_at + 1)
+    try:
+        yield writer
+    except BaseException:
+        with suppress(OSError):
+            writer.close()
+        raise
+    with writing(out / "tb"):
+        writer.close()
+
+
 def end_epoch(run, writer, row: dict, sig: dict, *, total_epochs: int, checkpoint_every: int) -> bool:
     """What a run (the skill trainer, a downstream run) does after each epoch: the metrics row on disk, its
     scalars in TensorBoard, and a checkpoint when one is due (every `checkpoint_every` epochs, after the last,
@@ -420,15 +439,10 @@ class Trainer:
         cfg = self.cfg
         steps_per_epoch = cfg.num_envs * self.T
         total_epochs = math.ceil(cfg.steps / steps_per_epoch)
-        from torch.utils.tensorboard import SummaryWriter
-
-        # a resumed run drops the events logged after its checkpoint (the rows it is about to redo)
-        with writing(self.out / "tb"):
-            writer = SummaryWriter(str(self.out / "tb"), purge_step=self.env_steps + 1 if self.resume else None)
         bar = _progress(cfg, total_epochs * steps_per_epoch, self.env_steps)
         last = {}
         try:
-            with stop_signals() as sig:
+            with event_writer(self.out, self.env_steps if self.resume else None) as writer, stop_signals() as sig:
                 while self.epoch < total_epochs:
                     t0 = time.perf_counter()
                     self.collect_epoch()
@@ -448,15 +462,9 @@ class Trainer:
                     last = row
                     if end_epoch(self, writer, row, sig, total_epochs=total_epochs, checkpoint_every=cfg.checkpoint_every):
                         break
-        except BaseException:
-            with suppress(OSError):  # the error on its way out is the one to report
-                writer.close()
-            raise
         finally:
             if bar is not None:
                 bar.close()
-        with writing(self.out / "tb"):
-            writer.close()
         return last
 
     def update_epoch(self) -> dict:
