@@ -21,18 +21,15 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import tempfile
 import time
 import traceback
 from pathlib import Path
 
-import numpy as np
 import torch
 
-from gisd.agents import losses
+from gisd.agents.symmetry import agent_symmetry_errors
 from gisd.envs.ant import ant_symmetry
 from gisd.groups import FourierSpace
-from gisd.nn import act, tanh_gaussian_log_prob
 from gisd.training.config import preset
 from gisd.training.trainer import build_agent
 
@@ -61,23 +58,7 @@ def batch_on(device: str, n: int = 256, seed: int = 0) -> dict:
 
 def symmetry_errors(agent, device: str) -> dict[str, float]:
     sym = ant_symmetry()
-    space = FourierSpace.from_spec(sym.group, "rot1")
-    b = batch_on(device, 64, seed=99)
-    obs, nxt, z, a = b["obs"], b["next_obs"], b["skill"], b["action"].clamp(-0.99, 0.99)
-    errs = dict.fromkeys(("phi", "reward", "log_prob", "critic"), 0.0)
-    with torch.no_grad():
-        r = losses.skill_reward(agent.phi(obs), agent.phi(nxt), z)
-        lp = tanh_gaussian_log_prob(*agent.actor(obs, z), a)
-        q = agent.critic1(obs, z, a)
-        for g in sym.group:
-            gs, gn = act(sym.obs_rep, g, obs), act(sym.obs_rep, g, nxt)
-            gz, ga = act(space.representation, g, z), act(sym.action_rep, g, a)
-            errs["phi"] = max(errs["phi"], float((agent.phi(gs) - act(space.representation, g, agent.phi(obs))).abs().max()))
-            errs["reward"] = max(errs["reward"], float((losses.skill_reward(agent.phi(gs), agent.phi(gn), gz) - r).abs().max()))
-            scale_lp, scale_q = max(1.0, float(lp.abs().max())), max(1.0, float(q.abs().max()))
-            errs["log_prob"] = max(errs["log_prob"], float((tanh_gaussian_log_prob(*agent.actor(gs, gz), ga) - lp).abs().max()) / scale_lp)
-            errs["critic"] = max(errs["critic"], float((agent.critic1(gs, gz, ga) - q).abs().max()) / scale_q)
-    return errs
+    return agent_symmetry_errors(agent, sym, FourierSpace.from_spec(sym.group, "rot1").representation, batch_on(device, 64, seed=99))
 
 
 def check_symmetry_on_device(device: str) -> bool:

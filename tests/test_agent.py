@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import torch
 
-from gisd.agents import losses
 from gisd.agents.networks import PartialCritic, orbit_averaged_statistics
+from gisd.agents.symmetry import agent_symmetry_errors
 from gisd.envs.ant import ant_symmetry
 from gisd.groups import CyclicGroup, FourierSpace, regular_representation
-from gisd.nn import act, tanh_gaussian_log_prob
+from gisd.nn import act
 from gisd.training.config import preset
 from gisd.training.trainer import build_agent
 
@@ -39,28 +39,7 @@ def randomise(module, seed=1):
 
 
 def symmetry_errors(agent, sym, batch):
-    """Max over g of |φ(g·s) − ρ(g)φ(s)|, |r(g·s, g·z, g·s′) − r|, and, relative to their scale,
-    |log π(g·a | g·s, g·z) − log π| and |Q(g·…) − Q|."""
-    space = FourierSpace.from_spec(sym.group, "rot1")
-    obs, nxt, a, z = batch["obs"], batch["next_obs"], batch["action"], batch["skill"]
-    errs = {"phi": 0.0, "reward": 0.0, "log_prob": 0.0, "critic": 0.0}
-    with torch.no_grad():
-        r = losses.skill_reward(agent.phi(obs), agent.phi(nxt), z)
-        mean, log_std = agent.actor(obs, z)
-        a_in = a.clamp(-0.99, 0.99)
-        lp = tanh_gaussian_log_prob(mean, log_std, a_in)
-        q = agent.critic1(obs, z, a_in)
-        for g in sym.group:
-            gs, gn = act(sym.obs_rep, g, obs), act(sym.obs_rep, g, nxt)
-            gz, ga = act(space.representation, g, z), act(sym.action_rep, g, a_in)
-            errs["phi"] = max(errs["phi"], float((agent.phi(gs) - act(space.representation, g, agent.phi(obs))).abs().max()))
-            errs["reward"] = max(errs["reward"], float((losses.skill_reward(agent.phi(gs), agent.phi(gn), gz) - r).abs().max()))
-            m2, s2 = agent.actor(gs, gz)
-            # relative to the values' scale: log-probabilities near the tanh bounds and trained Q-values are large
-            scale_lp, scale_q = max(1.0, float(lp.abs().max())), max(1.0, float(q.abs().max()))
-            errs["log_prob"] = max(errs["log_prob"], float((tanh_gaussian_log_prob(m2, s2, ga) - lp).abs().max()) / scale_lp)
-            errs["critic"] = max(errs["critic"], float((agent.critic1(gs, gz, ga) - q).abs().max()) / scale_q)
-    return errs
+    return agent_symmetry_errors(agent, sym, FourierSpace.from_spec(sym.group, "rot1").representation, batch)
 
 
 def test_gisd_reward_is_invariant_under_the_joint_action_with_random_networks():
