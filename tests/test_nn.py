@@ -16,6 +16,7 @@ from gisd.groups import (
     direct_sum,
     signed_permutation_representation,
 )
+from gisd.nn.policy import LOG_STD_BOUNDS
 from gisd.nn import (
     EquivariantGaussianPolicy,
     EquivariantLinear,
@@ -329,12 +330,12 @@ def test_policy_mean_and_log_std_transform_and_log_prob_is_invariant(group):
         assert equivariance_error(policy, rep_in, (action_rep, action_rep.abs())) < TOL
         assert log_prob_invariance_error(policy, rep_in, action_rep) < 1e-4
         log_std = policy(torch.randn(256, rep_in.size) * 50)[1]
-        assert float(log_std.min()) >= -5 and float(log_std.max()) <= 2
+        assert float(log_std.min()) >= LOG_STD_BOUNDS[0] and float(log_std.max()) <= LOG_STD_BOUNDS[1]
 
 
 def test_checker_flags_a_log_std_that_flips_sign_with_the_action():
     policy = randomize_(EquivariantGaussianPolicy(ANT_OBS, ANT_ACTION, hidden=(64,)), seed=7)
-    policy.net = randomize_(EquivariantMLP(ANT_OBS, ANT_ACTION + ANT_ACTION, hidden=(64,)), seed=7)  # log σ moved by ρ_A, not |ρ_A|
+    policy.log_std_head = randomize_(EquivariantLinear(policy.mean_head.rep_in, ANT_ACTION), seed=7)  # log σ moved by ρ_A, not |ρ_A|
     assert equivariance_error(policy, ANT_OBS, (ANT_ACTION, ANT_ACTION.abs())) > BROKEN
     assert log_prob_invariance_error(policy, ANT_OBS, ANT_ACTION) > BROKEN
 

@@ -28,23 +28,75 @@ default (`partial_free_hidden`), which keeps PE-SAC's cost close to Equivariant 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import torch
 from torch import nn
 
 from gisd.groups import Representation, direct_sum
 from gisd.nn import EquivariantGaussianPolicy, EquivariantMLP, FlipEquivariantCNN, InvariantMLP, PixelEncoder
-from gisd.nn.precision import Float32Linear, no_autocast
+from gisd.nn.policy import LOG_STDS, bound_log_std
+from gisd.nn.precision import Float32Linear, init_linear, no_autocast
+
+ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
+NETWORK_INITS = ("xavier", "torch")
 
 
-def mlp(in_dim: int, out_dim: int, hidden: tuple[int, ...], activation=nn.ReLU) -> nn.Sequential:
-    # the input and output layers compute in float32 also under autocast (gisd.nn.precision)
+@dataclass(frozen=True)
+class NetworkStyle:
+    """How METRA's official code builds its networks (the defaults), one ablatable choice a field.
+
+    GISD's equivariant networks follow the same style: the same activations, the same log-std head and
+    bounds, and the same initial scale, expressed in the commutant basis (`gisd.nn.linear`).
+
+    :param actor_activation: the policy's hidden activation (garage's default: tanh); φ and Q use ReLU.
+    :param init: `xavier` (policy: hidden xavier-uniform, heads xavier-normal; φ xavier-uniform; Q
+        xavier-normal; every bias zero, so the log-std head starts at log σ = 0) or `torch` (nn.Linear's default).
+    :param log_std: `clamp` to σ ∈ [1e-6, e²] (METRA's) or `squash` smoothly into [−5, 2].
+    """
+
+    actor_activation: str = "tanh"
+    init: str = "xavier"
+    log_std: str = "clamp"
+
+    def __post_init__(self):
+        if self.actor_activation not in ACTIVATIONS:
+            raise ValueError(f"unknown actor_activation {self.actor_activation!r}; valid: {', '.join(ACTIVATIONS)}")
+        if self.init not in NETWORK_INITS:
+            raise ValueError(f"unknown init {self.init!r}; valid: {', '.join(NETWORK_INITS)}")
+        if self.log_std not in LOG_STDS:
+            raise ValueError(f"unknown log_std {self.log_std!r}; valid: {', '.join(LOG_STDS)}")
+
+    @property
+    def activation(self):
+        return ACTIVATIONS[self.actor_activation]
+
+    def inits(self, role: str) -> tuple[str, str]:
+        """(hidden, output) layer inits of a network in `role`: `actor`, `phi` or `critic`."""
+        if self.init == "torch":
+            return "torch", "torch"
+        return {"actor": ("xavier_uniform", "xavier_normal"), "phi": ("xavier_uniform", "xavier_uniform"),
+                "critic": ("xavier_normal", "xavier_normal")}[role]
+
+
+METRA_STYLE = NetworkStyle()
+
+
+def hidden_layers(in_dim: int, hidden: tuple[int, ...], activation=nn.ReLU, init: str = "torch") -> list[nn.Module]:
+    # the input layer computes in float32 also under autocast (gisd.nn.precision)
     layers, d = [], in_dim
     for i, h in enumerate(hidden):
-        layers += [(Float32Linear if i == 0 else nn.Linear)(d, h), activation()]
+        layers += [init_linear((Float32Linear if i == 0 else nn.Linear)(d, h), init), activation()]
         d = h
-    layers.append(Float32Linear(d, out_dim))
-    return nn.Sequential(*layers)
+    return layers
+
+
+def mlp(in_dim: int, out_dim: int, hidden: tuple[int, ...], activation=nn.ReLU, init: str = "torch",
+        out_init: str | None = None) -> nn.Sequential:
+    # the output layer computes in float32 also under autocast
+    last = hidden[-1] if len(hidden) else in_dim
+    return nn.Sequential(*hidden_layers(in_dim, hidden, activation, init), init_linear(Float32Linear(last, out_dim), out_init or init))
 
 
 class Normalizer(nn.Module):
@@ -99,13 +151,15 @@ def make_trunk(obs_shape: tuple[int, ...], obs_rep: Representation | None, group
 class Phi(nn.Module):
     """The state encoder φ (METRA) or φ_F (GISD): obs → R^D."""
 
-    def __init__(self, trunk: Trunk, skill_dim: int, hidden, skill_rep: Representation | None):
+    def __init__(self, trunk: Trunk, skill_dim: int, hidden, skill_rep: Representation | None,
+                 style: NetworkStyle = METRA_STYLE):
         super().__init__()
         self.trunk = trunk
+        init, out_init = style.inits("phi")
         if skill_rep is None:
-            self.head = mlp(trunk.out_dim, skill_dim, hidden)
+            self.head = mlp(trunk.out_dim, skill_dim, hidden, init=init, out_init=out_init)
         else:
-            self.head = EquivariantMLP(trunk.out_rep, skill_rep, hidden=hidden)
+            self.head = EquivariantMLP(trunk.out_rep, skill_rep, hidden=hidden, init=init, out_init=out_init)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.head(self.trunk(obs))
@@ -113,13 +167,20 @@ class Phi(nn.Module):
 
 # ------------------------------------------------------------------ actors
 class PlainActor(nn.Module):
-    def __init__(self, in_dim: int, action_dim: int, hidden):
+    """METRA's policy: a two-headed MLP, mean and log-std heads on a shared trunk (`NetworkStyle`)."""
+
+    def __init__(self, in_dim: int, action_dim: int, hidden, style: NetworkStyle = METRA_STYLE):
         super().__init__()
-        self.net = mlp(in_dim, 2 * action_dim, hidden)
+        init, out_init = style.inits("actor")
+        self.trunk = nn.Sequential(*hidden_layers(in_dim, hidden, style.activation, init))
+        d = hidden[-1] if len(hidden) else in_dim
+        self.mean_head = init_linear(Float32Linear(d, action_dim), out_init)
+        self.log_std_head = init_linear(Float32Linear(d, action_dim), out_init)
+        self.log_std_mode = style.log_std
 
     def forward(self, x):
-        mean, log_std = self.net(x).chunk(2, dim=-1)
-        return mean, log_std.clamp(-5.0, 2.0)
+        h = self.trunk(x)
+        return self.mean_head(h), bound_log_std(self.log_std_head(h), self.log_std_mode)
 
     def extra_policies(self, x):
         """Further policies trained on the SAC actor loss beside the acting one (PE-SAC's free actor)."""
@@ -129,9 +190,11 @@ class PlainActor(nn.Module):
 class EquivariantActor(PlainActor):
     """π(g·a | g·s, g·z) = π(a | s, z): the mean moves by ρ_A, the log-std by |ρ_A|."""
 
-    def __init__(self, in_rep: Representation, action_rep: Representation, hidden):
+    def __init__(self, in_rep: Representation, action_rep: Representation, hidden, style: NetworkStyle = METRA_STYLE):
         nn.Module.__init__(self)
-        self.net = EquivariantGaussianPolicy(in_rep, action_rep, hidden=hidden)
+        init, out_init = style.inits("actor")
+        self.net = EquivariantGaussianPolicy(in_rep, action_rep, hidden=hidden, activation=style.activation, init=init,
+                                             out_init=out_init, log_std=style.log_std)
 
     def forward(self, x):
         return self.net(x)
@@ -167,10 +230,11 @@ class PartialActor(PlainActor):
     """PE-SAC actor: μ = (1 - λ_π) μ_eq + λ_π μ_free, the same mix for the log-std, with λ_π read off the
     critic's gate at the equivariant actor's action (see the module docstring)."""
 
-    def __init__(self, in_rep: Representation, action_rep: Representation, hidden, free_hidden=(256, 256)):
+    def __init__(self, in_rep: Representation, action_rep: Representation, hidden, free_hidden=(256, 256),
+                 style: NetworkStyle = METRA_STYLE):
         nn.Module.__init__(self)
-        self.equivariant = EquivariantActor(in_rep, action_rep, hidden)
-        self.free = PlainActor(in_rep.size, action_rep.size, free_hidden)
+        self.equivariant = EquivariantActor(in_rep, action_rep, hidden, style)
+        self.free = PlainActor(in_rep.size, action_rep.size, free_hidden, style)
         self._critic_gate = None  # set by `follow`; kept out of this module's parameters
 
     def follow(self, critic_gate) -> None:
@@ -198,9 +262,10 @@ class PartialActor(PlainActor):
 
 # ------------------------------------------------------------------ critics
 class PlainCritic(nn.Module):
-    def __init__(self, in_dim: int, hidden):
+    def __init__(self, in_dim: int, hidden, style: NetworkStyle = METRA_STYLE):
         super().__init__()
-        self.net = mlp(in_dim, 1, hidden)
+        init, out_init = style.inits("critic")
+        self.net = mlp(in_dim, 1, hidden, init=init, out_init=out_init)
 
     def forward(self, x):
         return self.net(x).squeeze(-1)
@@ -212,21 +277,30 @@ class PlainCritic(nn.Module):
 class InvariantCritic(PlainCritic):
     """Q(g·s, g·z, g·a) = Q(s, z, a): an equivariant trunk ending in group pooling."""
 
-    def __init__(self, in_rep: Representation, hidden):
+    def __init__(self, in_rep: Representation, hidden, style: NetworkStyle = METRA_STYLE):
         nn.Module.__init__(self)
-        self.net = InvariantMLP(in_rep, 1, hidden=hidden)
+        init, out_init = style.inits("critic")
+        self.net = InvariantMLP(in_rep, 1, hidden=hidden, init=init, out_init=out_init)
 
 
 class PartialCritic(nn.Module):
-    """PE-SAC critic: Q = (1 - λ) Q_inv + λ Q_free with a learned symmetry-breaking gate λ(s, z, a)."""
+    """PE-SAC critic: Q = (1 - λ) Q_inv + λ Q_free with a learned symmetry-breaking gate λ(s, z, a).
 
-    def __init__(self, in_rep: Representation, hidden, free_hidden=(256, 256), gate_hidden=(256,), tolerance: float = 0.1):
+    The gate starts closed everywhere (λ = `gate_init`, its output layer's weights zero), so PE-SAC starts as
+    Equivariant SAC: the mixtures equal the equivariant actor and the invariant critic to ~`gate_init`, and
+    the gate opens only where training finds the symmetry broken."""
+
+    def __init__(self, in_rep: Representation, hidden, free_hidden=(256, 256), gate_hidden=(256,), tolerance: float = 0.1,
+                 style: NetworkStyle = METRA_STYLE, gate_init: float = 1e-4):
         super().__init__()
+        if not 0 < gate_init < 1:
+            raise ValueError(f"gate_init must be in (0, 1), got {gate_init}")
         self.tolerance = tolerance
-        self.invariant = InvariantCritic(in_rep, hidden)
-        self.free = PlainCritic(in_rep.size, free_hidden)
+        self.invariant = InvariantCritic(in_rep, hidden, style)
+        self.free = PlainCritic(in_rep.size, free_hidden, style)
         self.gate_net = mlp(in_rep.size, 1, gate_hidden)
-        nn.init.constant_(self.gate_net[-1].bias, -3.0)
+        nn.init.zeros_(self.gate_net[-1].weight)
+        nn.init.constant_(self.gate_net[-1].bias, float(np.log(gate_init / (1 - gate_init))))
         self.average = GroupAverage(in_rep, None)
 
     def gate(self, x):
@@ -290,7 +364,7 @@ class SkillCritic(nn.Module):
 
 def build_networks(*, obs_shape, action_dim: int, skill_dim: int, hidden, algo: str, policy: str, symmetry,
                    skill_rep: Representation | None, normalizer_stats=None, free_hidden=(256, 256),
-                   gate_tolerance: float = 0.1):
+                   gate_tolerance: float = 0.1, style: NetworkStyle = METRA_STYLE):
     """φ, actor and two critics for METRA (algo='metra') or GISD (algo='gisd', with `policy`)."""
     group = symmetry.group if symmetry is not None else None
     obs_rep = symmetry.obs_rep if symmetry is not None else None
@@ -299,26 +373,26 @@ def build_networks(*, obs_shape, action_dim: int, skill_dim: int, hidden, algo: 
         return Normalizer(*normalizer_stats) if normalizer_stats is not None else Normalizer()
 
     gisd = algo == "gisd"
-    phi = Phi(make_trunk(obs_shape, obs_rep, group, gisd, normalizer()), skill_dim, hidden, skill_rep if gisd else None)
+    phi = Phi(make_trunk(obs_shape, obs_rep, group, gisd, normalizer()), skill_dim, hidden, skill_rep if gisd else None, style)
     symmetric_policy = gisd and policy in ("equivariant", "partial")
 
     def actor():
         trunk = make_trunk(obs_shape, obs_rep, group, symmetric_policy, normalizer())
         if not symmetric_policy:
-            return SkillActor(trunk, PlainActor(trunk.out_dim + skill_dim, action_dim, hidden))
+            return SkillActor(trunk, PlainActor(trunk.out_dim + skill_dim, action_dim, hidden, style))
         in_rep = direct_sum([trunk.out_rep, skill_rep])
-        cls = EquivariantActor if policy == "equivariant" else PartialActor
-        kwargs = {} if policy == "equivariant" else {"free_hidden": free_hidden}
-        return SkillActor(trunk, cls(in_rep, symmetry.action_rep, hidden, **kwargs))
+        if policy == "equivariant":
+            return SkillActor(trunk, EquivariantActor(in_rep, symmetry.action_rep, hidden, style))
+        return SkillActor(trunk, PartialActor(in_rep, symmetry.action_rep, hidden, free_hidden=free_hidden, style=style))
 
     def critic():
         trunk = make_trunk(obs_shape, obs_rep, group, symmetric_policy, normalizer())
         if not symmetric_policy:
-            return SkillCritic(trunk, PlainCritic(trunk.out_dim + skill_dim + action_dim, hidden))
+            return SkillCritic(trunk, PlainCritic(trunk.out_dim + skill_dim + action_dim, hidden, style))
         in_rep = direct_sum([trunk.out_rep, skill_rep, symmetry.action_rep])
         if policy == "equivariant":
-            return SkillCritic(trunk, InvariantCritic(in_rep, hidden))
-        return SkillCritic(trunk, PartialCritic(in_rep, hidden, free_hidden=free_hidden, tolerance=gate_tolerance))
+            return SkillCritic(trunk, InvariantCritic(in_rep, hidden, style))
+        return SkillCritic(trunk, PartialCritic(in_rep, hidden, free_hidden=free_hidden, tolerance=gate_tolerance, style=style))
 
     pi, q1, q2 = actor(), critic(), critic()
     if policy == "partial" and gisd:

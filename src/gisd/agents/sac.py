@@ -106,14 +106,15 @@ class SoftActorCritic(Learner):
         """Losses of further policies trained beside the actor, inside the actor step (critics frozen)."""
         return 0.0
 
-    def sac_update(self, x: tuple, action: torch.Tensor, reward: torch.Tensor, next_x: tuple) -> dict[str, torch.Tensor]:
-        """One step of the critics, the actor, α and the targets on transitions (x, a, r, x′); returns
-        detached scalars for logging."""
+    def sac_update(self, x: tuple, action: torch.Tensor, reward: torch.Tensor, next_x: tuple,
+                   done: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """One step of the critics, the actor, α and the targets on transitions (x, a, r, x′, d), d = 1 where
+        x′ ends a stored path (no bootstrap); returns detached scalars for logging."""
         with torch.no_grad():
             alpha = self.log_alpha.exp()
             next_action, next_log_prob = tanh_gaussian_sample(*self.actor(*next_x))
             next_q = torch.min(self.target1(*next_x, next_action), self.target2(*next_x, next_action))
-            target = losses.bellman_target(reward, next_q, next_log_prob, alpha, self.discount)
+            target = losses.bellman_target(reward, next_q, next_log_prob, alpha, self.discount, done)
         critic_loss = self.critic1.td_loss(*x, action, target) + self.critic2.td_loss(*x, action, target)
         self._step("critic", critic_loss)
 

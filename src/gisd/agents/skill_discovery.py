@@ -95,7 +95,7 @@ class SkillAgent(SoftActorCritic):
         # 3–6. SAC (twin critics, actor, α, targets) on the reward of the updated φ
         with torch.no_grad():
             r = losses.skill_reward(*self.phi_pair(obs, next_obs), z)
-        sac = self.sac_update((obs, z), action, r, (next_obs, z))
+        sac = self.sac_update((obs, z), action, r, (next_obs, z), batch.get("done"))
         sac.pop("q")
         return {
             "loss/phi": phi_loss.detach(), "loss/dual": dual_loss.detach(), **sac, "reward": r.mean(),

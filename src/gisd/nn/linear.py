@@ -156,18 +156,38 @@ class _Reattached(torch.autograd.Function):
         return ctx.layer.theta_grad(grad.to(ctx.layer.theta.dtype)), None, None
 
 
-def _uniform_bounds(index: np.ndarray, sign: np.ndarray, n_params: int) -> np.ndarray:
-    """Per-parameter U(-b, b) bound giving every output nn.Linear's variance E[x²]/3.
+def _row_scales(index: np.ndarray, sign: np.ndarray, n_params: int, relu_input: bool = False) -> np.ndarray:
+    """Per-parameter scale: 1/√nnz_i, nnz_i the nonzero entries of a row the parameter sits in.
 
-    nn.Linear draws W_ij ~ U(-1/√n_in, 1/√n_in), so Var(y_i) = Σ_j Var(W_ij) E[x²] = E[x²]/3.
-    Here row i has nnz_i nonzero entries, so its parameters get the bound 1/√nnz_i (all rows a
-    parameter touches have the same nnz: the group permutes them).
+    A row's output is Σ_j W_ij x_j over its nnz_i nonzero entries, each ±one parameter, so parameters of
+    variance v/nnz_i give every output the variance v E[x²], as an unconstrained layer whose entries have
+    variance v/n_in (all rows a parameter touches have the same nnz: the group permutes them).
+
+    That holds for zero-mean inputs. After a ReLU (units of mean μ, second moment s²/2 with μ² = s²/2π),
+    a parameter that appears k times in a row with signs summing to c sees E[(Σ ±x)²] = k (s²/2 − μ²) + c² μ²
+    instead of the k s²/2 of k independent weights (c = 0 where the group pairs an entry with its negative,
+    and the mean cancels), so `relu_input` rescales its variance by that ratio.
     """
     nnz = np.abs(sign).sum(axis=1)
-    bounds = np.zeros(n_params)
     rows, cols = np.nonzero(sign)
-    bounds[index[rows, cols]] = 1.0 / np.sqrt(nnz[rows])
-    return bounds
+    params = index[rows, cols]
+    scales = np.zeros(n_params)
+    scales[params] = 1.0 / np.sqrt(nnz[rows])
+    if relu_input and len(params):
+        pairs, where = np.unique(rows * n_params + params, return_inverse=True)
+        k = np.bincount(where)
+        c = np.bincount(where, weights=sign[rows, cols])
+        mean_sq = 1 / (2 * np.pi)
+        factor = np.ones(n_params)
+        factor[pairs % n_params] = np.sqrt(0.5 * k / (k * (0.5 - mean_sq) + c**2 * mean_sq))
+        scales *= factor
+    return scales
+
+
+INITS = ("torch", "xavier_uniform", "xavier_normal")
+"""Initialisations of a layer's weights, each with the output variance of its nn.Linear counterpart:
+`torch` (nn.Linear's default, bias U(±1/√n_in)), `xavier_uniform` and `xavier_normal` (gain 1, zero bias:
+METRA's networks)."""
 
 
 class EquivariantLinear(AssembledModule):
@@ -186,10 +206,16 @@ class EquivariantLinear(AssembledModule):
     :param bias: whether to add an invariant bias.
     :param full_precision: compute in float32 even inside an autocast region (a network's output layer,
         see `gisd.nn.precision`).
+    :param init: one of `INITS`, expressed in the commutant basis (`_row_scales`).
+    :param relu_input: the input is a ReLU layer's output (its mean enters the init's scale, `_row_scales`).
     """
 
-    def __init__(self, rep_in: Representation, rep_out: Representation, bias: bool = True, full_precision: bool = False):
+    def __init__(self, rep_in: Representation, rep_out: Representation, bias: bool = True, full_precision: bool = False,
+                 init: str = "torch", relu_input: bool = False):
         super().__init__()
+        if init not in INITS:
+            raise ValueError(f"unknown init {init!r}; valid: {', '.join(INITS)}")
+        self.init = init
         if rep_in.group != rep_out.group:
             raise ValueError(
                 f"EquivariantLinear: rep_in {rep_in.name} is a representation of {rep_in.group.name}, "
@@ -229,7 +255,7 @@ class EquivariantLinear(AssembledModule):
         self.register_buffer("_q_out", None if q_out is None else torch.as_tensor(q_out, dtype=torch.float32), persistent=False)
         self.register_buffer("_q_in", None if q_in is None else torch.as_tensor(q_in, dtype=torch.float32), persistent=False)
         self._middle_shape = index.shape
-        self._bounds = torch.as_tensor(_uniform_bounds(index, sign, n_params), dtype=torch.float32)
+        self._scales = torch.as_tensor(_row_scales(index, sign, n_params, relu_input and init != "torch"), dtype=torch.float32)
 
         self.beta = nn.Parameter(torch.empty(n_bias)) if bias and n_bias else None
         if self.beta is not None and self.signed_permutation:
@@ -240,11 +266,21 @@ class EquivariantLinear(AssembledModule):
         self.reset_parameters()
 
     def reset_parameters(self) -> None:
-        """Kaiming/LeCun-uniform like nn.Linear: every output's variance is E[x²]/3; bias U(±1/√n_in)."""
+        """Every output gets the variance of the unconstrained layer's init: E[x²]/3 for `torch` (nn.Linear),
+        2 n_in/(n_in + n_out) · E[x²] for the xavier inits (Var W_ij = 2/(n_in + n_out))."""
+        n_in, n_out = max(self.in_features, 1), self.out_features
         with torch.no_grad():
-            self.theta.copy_((torch.rand(self.n_params) * 2 - 1) * self._bounds)
+            if self.init == "torch":
+                self.theta.copy_((torch.rand(self.n_params) * 2 - 1) * self._scales)
+            else:
+                std = self._scales * np.sqrt(2.0 * n_in / (n_in + n_out))
+                draw = torch.randn(self.n_params) if self.init == "xavier_normal" else (torch.rand(self.n_params) * 2 - 1) * np.sqrt(3.0)
+                self.theta.copy_(draw * std)
             if self.beta is not None:
-                self.beta.uniform_(-1 / np.sqrt(max(self.in_features, 1)), 1 / np.sqrt(max(self.in_features, 1)))
+                if self.init == "torch":
+                    self.beta.uniform_(-1 / np.sqrt(n_in), 1 / np.sqrt(n_in))
+                else:
+                    self.beta.zero_()
 
     # ------------------------------------------------------------------ assembly
     def assemble(self) -> tuple[torch.Tensor, torch.Tensor | None]:

@@ -15,7 +15,7 @@ from torch import nn
 
 from gisd.groups import PlanarGroup, Representation, regular_representation
 from gisd.nn.linear import EquivariantLinear
-from gisd.nn.precision import Float32Linear
+from gisd.nn.precision import Float32Linear, init_linear
 
 Hidden = Sequence["int | Representation"]
 
@@ -39,12 +39,13 @@ def hidden_representation(group: PlanarGroup, width: "int | Representation", act
     return regular_representation(group) * (width // group.order)
 
 
-def _trunk(rep_in: Representation, hidden: Hidden, activation) -> tuple[list[nn.Module], Representation]:
+def equivariant_trunk(rep_in: Representation, hidden: Hidden, activation, init: str) -> tuple[list[nn.Module], Representation]:
     # the input layer computes in float32 also under autocast (gisd.nn.precision)
     layers, rep = [], rep_in
     for i, width in enumerate(hidden):
         nxt = hidden_representation(rep_in.group, width, activation)
-        layers += [EquivariantLinear(rep, nxt, full_precision=i == 0), activation()]
+        layers += [EquivariantLinear(rep, nxt, full_precision=i == 0, init=init, relu_input=i > 0 and activation is nn.ReLU),
+                   activation()]
         rep = nxt
     return layers, rep
 
@@ -56,15 +57,19 @@ class EquivariantMLP(nn.Module):
     :param rep_out: the output representation (any; no activation is applied to the output).
     :param hidden: hidden widths (multiples of |G|, made regular) or permutation representations.
     :param activation: a pointwise activation module class (or zero-argument factory).
+    :param init, out_init: the hidden and output layers' initialisation (`gisd.nn.linear.INITS`).
     """
 
-    def __init__(self, rep_in: Representation, rep_out: Representation, hidden: Hidden = (1024, 1024), activation=nn.ReLU):
+    def __init__(self, rep_in: Representation, rep_out: Representation, hidden: Hidden = (1024, 1024), activation=nn.ReLU,
+                 init: str = "torch", out_init: str | None = None):
         super().__init__()
         if rep_in.group != rep_out.group:
             raise ValueError(f"EquivariantMLP: rep_in is a representation of {rep_in.group.name}, rep_out of {rep_out.group.name}")
         self.rep_in, self.rep_out = rep_in, rep_out
-        layers, last = _trunk(rep_in, hidden, activation)
-        self.layers = nn.Sequential(*layers, EquivariantLinear(last, rep_out, full_precision=True))
+        layers, last = equivariant_trunk(rep_in, hidden, activation, init)
+        head = EquivariantLinear(last, rep_out, full_precision=True, init=out_init or init,
+                                 relu_input=bool(layers) and activation is nn.ReLU)
+        self.layers = nn.Sequential(*layers, head)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.layers(x)
@@ -95,6 +100,18 @@ class GroupPooling(nn.Module):
         return x.unflatten(-1, (self.fields, self.order)).mean(-1)
 
 
+def pooled_relu_gain(order: int) -> float:
+    """The readout gain that gives a pooled critic the output scale of an unconstrained one at initialisation.
+
+    A ReLU unit of a zero-mean Gaussian pre-activation of variance s² has mean s/√(2π) and second moment
+    s²/2. An unconstrained readout sums units against independent weights, so its output variance follows
+    the units' second moment s²/2; a readout of field means sees the mean whole but only 1/|G| of the
+    fluctuation around it: E[pooled²] = s² (1/(2π) + (1/2 − 1/(2π)) / |G|). The gain is the ratio's root.
+    """
+    mean_sq = 1 / (2 * np.pi)
+    return float(np.sqrt(0.5 / (mean_sq + (0.5 - mean_sq) / order)))
+
+
 class InvariantMLP(nn.Module):
     """f(ρ_in(g) x) = f(x): an equivariant trunk, group pooling, then a plain linear map.
 
@@ -106,16 +123,21 @@ class InvariantMLP(nn.Module):
     :param out_dim: number of invariant outputs.
     :param hidden: hidden widths (multiples of |G|) or regular representations; with no hidden layer the
         output is the invariant part of a linear map of the input.
+    :param init, out_init: the hidden and output layers' initialisation (`gisd.nn.linear.INITS`).
     """
 
-    def __init__(self, rep_in: Representation, out_dim: int = 1, hidden: Hidden = (1024, 1024), activation=nn.ReLU):
+    def __init__(self, rep_in: Representation, out_dim: int = 1, hidden: Hidden = (1024, 1024), activation=nn.ReLU,
+                 init: str = "torch", out_init: str | None = None):
         super().__init__()
         self.rep_in, self.out_dim = rep_in, out_dim
-        layers, last = _trunk(rep_in, hidden, activation)
+        out_init = out_init or init
+        layers, last = equivariant_trunk(rep_in, hidden, activation, init)
         if layers:
-            layers += [GroupPooling(last), Float32Linear(last.size // rep_in.group.order, out_dim)]
+            readout = Float32Linear(last.size // rep_in.group.order, out_dim)
+            init_linear(readout, out_init, gain=pooled_relu_gain(rep_in.group.order) if activation is nn.ReLU else 1.0)
+            layers += [GroupPooling(last), readout]
         else:
-            layers = [EquivariantLinear(rep_in, rep_in.group.trivial_representation() * out_dim, full_precision=True)]
+            layers = [EquivariantLinear(rep_in, rep_in.group.trivial_representation() * out_dim, full_precision=True, init=out_init)]
         self.layers = nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

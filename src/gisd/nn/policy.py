@@ -15,7 +15,8 @@ import torch.nn.functional as F
 from torch import nn
 
 from gisd.groups import Representation
-from gisd.nn.mlp import EquivariantMLP, Hidden
+from gisd.nn.linear import EquivariantLinear
+from gisd.nn.mlp import Hidden, equivariant_trunk
 
 _LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)
 
@@ -42,26 +43,37 @@ def tanh_gaussian_log_prob(mean: torch.Tensor, log_std: torch.Tensor, action: to
     return _tanh_gaussian_log_prob_of_u(u, mean, log_std)
 
 
+LOG_STD_BOUNDS = (math.log(1e-6), 2.0)
+"""METRA's hard bounds on log σ: σ ∈ [1e-6, e²] (garage's min_std and max_std)."""
+SQUASHED_LOG_STD_BOUNDS = (-5.0, 2.0)
+LOG_STDS = ("clamp", "squash")
+"""How a raw log-std output becomes log σ: `clamp` to `LOG_STD_BOUNDS` (METRA's), or `squash` smoothly into
+`SQUASHED_LOG_STD_BOUNDS` by lo + (hi − lo)(tanh(·) + 1)/2. Both are pointwise, so they commute with |ρ_A|."""
+
+
+def bound_log_std(raw: torch.Tensor, mode: str = "clamp") -> torch.Tensor:
+    if mode == "clamp":
+        return raw.clamp(*LOG_STD_BOUNDS)
+    lo, hi = SQUASHED_LOG_STD_BOUNDS
+    return lo + 0.5 * (hi - lo) * (torch.tanh(raw) + 1)
+
+
 class EquivariantGaussianPolicy(nn.Module):
     """forward(x) -> (μ, log σ) with μ(ρ_in(g)x) = ρ_A(g) μ(x) and log σ(ρ_in(g)x) = |ρ_A|(g) log σ(x).
 
-    One EquivariantMLP outputs ρ_A ⊕ |ρ_A|; log σ is squashed smoothly into `log_std_bounds`
-    (lo + (hi - lo)(tanh(·) + 1)/2, a pointwise map, so it commutes with the permutation |ρ_A|).
+    METRA's two-headed policy made equivariant: a shared equivariant trunk, a mean head into ρ_A and a
+    log-std head into |ρ_A|, whose bias starts at 0 (σ ≈ 1, as METRA's init_std = 1), bounded by `log_std`.
 
     :param rep_in: the input representation (state, or state ⊕ skill).
     :param action_rep: ρ_A; must be a signed permutation (see the ValueError for why).
     :param hidden: hidden widths (multiples of |G|).
-    :param log_std_bounds: (lo, hi) for log σ.
+    :param activation: the trunk's pointwise activation (METRA's policy: tanh).
+    :param init, out_init: the trunk's and the heads' initialisation (`gisd.nn.linear.INITS`).
+    :param log_std: one of `LOG_STDS`.
     """
 
-    def __init__(
-        self,
-        rep_in: Representation,
-        action_rep: Representation,
-        hidden: Hidden = (1024, 1024),
-        activation=nn.ReLU,
-        log_std_bounds: tuple[float, float] = (-5.0, 2.0),
-    ):
+    def __init__(self, rep_in: Representation, action_rep: Representation, hidden: Hidden = (1024, 1024),
+                 activation=nn.Tanh, init: str = "xavier_uniform", out_init: str = "xavier_normal", log_std: str = "clamp"):
         super().__init__()
         if not action_rep.is_signed_permutation:
             raise ValueError(
@@ -70,15 +82,19 @@ class EquivariantGaussianPolicy(nn.Module):
                 f"Gaussian is then equivariant only with one shared std per rotating block, and elementwise tanh "
                 f"does not commute with the rotation (squash by the block's norm instead)"
             )
+        if log_std not in LOG_STDS:
+            raise ValueError(f"unknown log_std {log_std!r}; valid: {', '.join(LOG_STDS)}")
         self.rep_in, self.action_rep = rep_in, action_rep
         self.action_dim = action_rep.size
-        self.log_std_lo, self.log_std_hi = log_std_bounds
-        self.net = EquivariantMLP(rep_in, action_rep + action_rep.abs(), hidden, activation)
+        self.log_std_mode = log_std
+        layers, last = equivariant_trunk(rep_in, hidden, activation, init)
+        self.trunk = nn.Sequential(*layers)
+        self.mean_head = EquivariantLinear(last, action_rep, full_precision=True, init=out_init)
+        self.log_std_head = EquivariantLinear(last, action_rep.abs(), full_precision=True, init=out_init)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        mean, raw = self.net(x).split(self.action_dim, dim=-1)
-        log_std = self.log_std_lo + 0.5 * (self.log_std_hi - self.log_std_lo) * (torch.tanh(raw) + 1)
-        return mean, log_std
+        h = self.trunk(x)
+        return self.mean_head(h), bound_log_std(self.log_std_head(h), self.log_std_mode)
 
     def sample(self, x: torch.Tensor, deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
         """(a, log π(a | x)); deterministic gives a = tanh(μ), the evaluation action."""

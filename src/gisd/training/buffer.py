@@ -51,11 +51,14 @@ class EpisodeReplayBuffer:
     :param episode_length: T, steps per episode.
     :param obs_shape, obs_dtype: one observation (a frame stack for pixels: (k·C, H, W), uint8).
     :param frame_stack: k > 1 stores only the newest C channels of each stacked observation.
+    :param terminal_last_step: mark each episode's last step terminal (`done` = 1 at t = T − 1, METRA's
+        paths); otherwise every step bootstraps.
     """
 
     def __init__(self, capacity: int, episode_length: int, obs_shape: tuple[int, ...], action_dim: int, skill_dim: int,
-                 obs_dtype=np.float32, frame_stack: int = 1, memory_limit: int | None = None):
+                 obs_dtype=np.float32, frame_stack: int = 1, memory_limit: int | None = None, terminal_last_step: bool = False):
         self.T = episode_length
+        self.terminal_last_step = terminal_last_step
         self.episodes = capacity // episode_length
         if self.episodes < 1:
             raise UserError(f"buffer capacity {capacity} holds no whole episode of {episode_length} steps")
@@ -116,6 +119,7 @@ class EpisodeReplayBuffer:
             "next_obs": self._stacked(e, t + 1),
             "action": self.actions[e, t],
             "skill": self.skills[e],
+            "done": (t == self.T - 1).astype(np.float32) if self.terminal_last_step else np.zeros(batch_size, np.float32),
         }
 
     def state_dict(self) -> dict:

@@ -14,6 +14,22 @@ from pathlib import Path
 from gisd.errors import UserError
 
 
+CHOICES: dict[str, tuple[str, ...]] = {
+    "normalize_obs": ("none", "preset", "orbit"),
+    "obs_stats": ("official", "recomputed"),
+    "actor_activation": ("tanh", "relu"),
+    "init": ("xavier", "torch"),
+    "log_std": ("clamp", "squash"),
+    "eval_skill_draw": ("fresh", "fixed"),
+}
+"""The valid values of the string fields that name a choice (the method's own are checked beside them)."""
+
+
+ARCHITECTURE_FIELDS = ("actor_activation", "init", "log_std", "terminal_last_step", "obs_stats", "eval_skill_draw")
+"""Fields that every saved config has since the networks follow METRA's official code; a config without
+them was made by networks of another shape, which this version cannot load or continue."""
+
+
 @dataclass
 class Config:
     """Everything that defines a run. Saved as `config.json` in the run folder."""
@@ -63,7 +79,23 @@ class Config:
     constraint: str = "mean"
     """`mean` over latent dimensions (METRA's code: ‖Δφ‖² ≤ D) or `sum` (the papers: ‖Δφ‖² ≤ 1)."""
     normalize_obs: str = "none"
-    """`none`, `preset` (METRA's fixed Ant statistics) or `orbit` (the same, averaged over group orbits)."""
+    """`none`, `preset` (METRA's fixed Ant statistics) or `orbit` (the same, averaged over group orbits; the
+    equivariant choice, the only normalisation GISD accepts)."""
+    obs_stats: str = "official"
+    """The statistics behind `preset` and `orbit`: `official` (METRA's `ant_preset` numbers) or `recomputed`
+    (random-action rollouts of this environment, `python -m gisd.envs.statistics ENV`)."""
+
+    # how the networks are built (METRA's official code; GISD's equivariant networks follow the same style)
+    actor_activation: str = "tanh"
+    """The policy's hidden activation: `tanh` (METRA's) or `relu`. φ and the critics use ReLU."""
+    init: str = "xavier"
+    """`xavier` (METRA's: policy hidden xavier-uniform and heads xavier-normal, φ xavier-uniform, Q
+    xavier-normal, zero biases, so log σ starts at 0; in the commutant basis for equivariant layers) or
+    `torch` (nn.Linear's default)."""
+    log_std: str = "clamp"
+    """The policy's log σ: `clamp` to σ ∈ [1e-6, e²] (METRA's) or `squash` smoothly into [−5, 2] by a tanh."""
+    terminal_last_step: bool = True
+    """Store the last step of every path as terminal (METRA's): its target is r, without the bootstrap."""
     partial_free_hidden: tuple[int, ...] = (256, 256)
     """PE-SAC: widths of the unconstrained actor and critics (they model only where symmetry breaks)."""
     partial_gate_tolerance: float = 0.1
@@ -74,6 +106,11 @@ class Config:
     eval_every: int = 10
     """Evaluate (coverage of `eval_skills` skills, skill plot) every this many epochs."""
     eval_skills: int = 48
+    eval_at_start: bool = True
+    """Evaluate once before any training (the step-0 reference point of every curve)."""
+    eval_skill_draw: str = "fresh"
+    """`fresh`: new skills from the prior at every evaluation (METRA's); `fixed`: the same skills every time
+    (lower-variance curves)."""
     checkpoint_every: int = 10
     keep_checkpoints: int = 2
     progress: bool = True
@@ -91,8 +128,15 @@ class Config:
             raise UserError(f"unknown constraint {self.constraint!r}; valid: mean, sum")
         if self.precision not in ("fp32", "bf16"):
             raise UserError(f"unknown precision {self.precision!r}; valid: fp32, bf16")
-        if self.normalize_obs not in ("none", "preset", "orbit"):
-            raise UserError(f"unknown normalize_obs {self.normalize_obs!r}; valid: none, preset, orbit")
+        for name, valid in CHOICES.items():
+            if getattr(self, name) not in valid:
+                raise UserError(f"unknown {name} {getattr(self, name)!r}; valid: {', '.join(valid)}")
+        for name in ("terminal_last_step", "eval_at_start", "progress"):
+            if not isinstance(getattr(self, name), bool):
+                raise UserError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        if self.algo == "gisd" and self.normalize_obs == "preset":
+            raise UserError("normalize_obs=preset breaks GISD's equivariance (METRA's statistics are not invariant "
+                            "under the group); use normalize_obs=orbit, the orbit-averaged statistics, or none")
         for name in ("steps", "num_envs", "grad_steps", "batch_size", "buffer_size", "skill_dim", "eval_every", "eval_skills", "checkpoint_every", "keep_checkpoints"):
             if getattr(self, name) < 1:
                 raise UserError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -138,6 +182,10 @@ class Config:
         unknown = sorted(set(d) - names)
         if unknown:
             raise UserError(f"unknown config field(s) {unknown}")
+        older = [name for name in ARCHITECTURE_FIELDS if name not in d]
+        if older:
+            raise UserError(f"the config predates METRA's official networks (it has no {', '.join(older)}): its "
+                            f"checkpoints do not fit this version's networks; train the run again")
         d = dict(d)
         for name in ("hidden", "partial_free_hidden"):
             if name in d:
@@ -147,11 +195,15 @@ class Config:
     @classmethod
     def load(cls, path: Path) -> "Config":
         try:
-            return cls.from_dict(json.loads(Path(path).read_text()))
+            d = json.loads(Path(path).read_text())
         except FileNotFoundError:
             raise UserError(f"{path} not found: not a run folder") from None
         except json.JSONDecodeError as exc:
             raise UserError(f"{path} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+        try:
+            return cls.from_dict(d)
+        except UserError as exc:
+            raise UserError(f"{path}: {exc}") from None
 
     def override(self, **changes) -> "Config":
         return dataclasses.replace(self, **changes)
@@ -166,6 +218,7 @@ ARENA = dict(env="arena", hidden=(128, 128), lr=1e-3, num_envs=8, grad_steps=50,
 PRESETS: dict[str, dict] = {
     "ant-metra": dict(ANT, algo="metra", normalize_obs="preset"),
     "ant-gisd": dict(ANT, algo="gisd", policy="partial", irreps="rot1"),
+    "ant-gisd-paper": dict(ANT, algo="gisd", policy="partial", irreps="rot1"),
     "quadruped-metra": dict(QUADRUPED, algo="metra"),
     "quadruped-gisd": dict(QUADRUPED, algo="gisd", policy="equivariant", irreps="trivial,flip,trivial,flip"),
     "arena-metra": dict(ARENA, algo="metra"),

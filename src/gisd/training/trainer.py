@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from gisd.agents.networks import build_networks, orbit_averaged_statistics
+from gisd.agents.networks import NetworkStyle, build_networks, orbit_averaged_statistics
 from gisd.agents.skill_discovery import NonFiniteError, SkillAgent, check_finite
 from gisd.envs import ENVS, declared, env_id
 from gisd.envs.vector import make_vector
@@ -92,7 +92,7 @@ def normalizer_stats(cfg: Config, symmetry):
         return None
     from gisd.envs.statistics import observation_statistics
 
-    mean, std = observation_statistics(cfg.env)
+    mean, std = observation_statistics(cfg.env, cfg.obs_stats)
     if cfg.normalize_obs == "orbit":
         if symmetry is None or symmetry.obs_rep is None:
             raise UserError("orbit-averaged normalisation needs an environment with a vector observation symmetry")
@@ -109,7 +109,8 @@ def build_agent(cfg: Config, obs_shape, action_dim: int, symmetry, device: torch
         obs_shape=obs_shape, action_dim=action_dim, skill_dim=skill_dim, hidden=tuple(cfg.hidden), algo=cfg.algo,
         policy=cfg.policy, symmetry=symmetry, skill_rep=space.representation if space is not None else None,
         normalizer_stats=normalizer_stats(cfg, symmetry),
-        free_hidden=tuple(cfg.partial_free_hidden), gate_tolerance=cfg.partial_gate_tolerance)
+        free_hidden=tuple(cfg.partial_free_hidden), gate_tolerance=cfg.partial_gate_tolerance,
+        style=NetworkStyle(actor_activation=cfg.actor_activation, init=cfg.init, log_std=cfg.log_std))
     return SkillAgent(phi, actor, c1, c2, action_dim=action_dim, skill_dim=skill_dim, lr=cfg.lr, discount=cfg.discount,
                       tau=cfg.tau, alpha_init=cfg.alpha_init, target_entropy=-cfg.target_entropy_scale * action_dim,
                       dual_lam_init=cfg.dual_lam_init, dual_slack=cfg.dual_slack, constraint=cfg.constraint, device=device,
@@ -282,7 +283,8 @@ class Trainer:
         self.agent = build_agent(cfg, obs_shape, action_dim, self.symmetry, self.device)
         pixels = len(obs_shape) == 3
         self.buffer = EpisodeReplayBuffer(cfg.buffer_size, self.T, obs_shape, action_dim, self.agent.skill_dim,
-                                          obs_dtype=np.uint8 if pixels else np.float32, frame_stack=3 if pixels else 1)
+                                          obs_dtype=np.uint8 if pixels else np.float32, frame_stack=3 if pixels else 1,
+                                          terminal_last_step=cfg.terminal_last_step)
         self.coverage_region = declared(cfg.env, "coverage_region")
         self.walls = declared(cfg.env, "walls")
         self.metrics = MetricsLog(self.out / "metrics.csv")
@@ -406,8 +408,14 @@ class Trainer:
         self.env_steps += n * self.T
 
     def evaluation_skills(self) -> np.ndarray:
-        """A fixed set of skills (same every evaluation, so curves compare like with like)."""
-        return self.agent.sample_skills(self.cfg.eval_skills, np.random.default_rng(10_000 + self.cfg.seed))
+        """Skills from the prior: fresh at every evaluation (METRA's protocol), or the same set every time
+        (`eval_skill_draw=fixed`). Drawn from their own stream of (seed, epoch), so evaluating never changes
+        the training run and a resumed run draws the same skills."""
+        if self.cfg.eval_skill_draw == "fixed":
+            rng = np.random.default_rng(10_000 + self.cfg.seed)
+        else:
+            rng = np.random.default_rng([10_000 + self.cfg.seed, self.epoch])
+        return self.agent.sample_skills(self.cfg.eval_skills, rng)
 
     def rollout(self, z: np.ndarray, deterministic: bool = True, seed: int = 0):
         if self.eval_env is None or self.eval_env.num_envs != len(z):
@@ -443,6 +451,7 @@ class Trainer:
         last = {}
         try:
             with event_writer(self.out, self.env_steps if self.resume else None) as writer, stop_signals() as sig:
+                self.evaluate_at_start(writer)
                 while self.epoch < total_epochs:
                     t0 = time.perf_counter()
                     self.collect_epoch()
@@ -466,6 +475,21 @@ class Trainer:
             if bar is not None:
                 bar.close()
         return last
+
+    def evaluate_at_start(self, writer) -> None:
+        """The epoch-0 row: coverage of the untrained skills (deterministic acting and its own skill stream,
+        so the training run is the same with or without it). Written once: a resume before the first
+        checkpoint finds it there."""
+        if self.epoch or not self.cfg.eval_at_start:
+            return
+        if self.metrics.path.exists() and any(r["epoch"] == 0 for r in self.metrics.read()):
+            return
+        row = {"epoch": 0, "env_steps": 0, **self.evaluate()}
+        self.metrics.append(row)
+        with writing(self.out / "tb"):
+            for k in ("coverage", "coverage_frac"):
+                if row.get(k) is not None:
+                    writer.add_scalar(k, row[k], 0)
 
     def update_epoch(self) -> dict:
         if len(self.buffer) < self.cfg.learning_starts:
