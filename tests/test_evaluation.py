@@ -5,6 +5,8 @@ broken one's are not; `gisd eval` and `gisd report` write their files and refuse
 import csv
 import json
 import shutil
+import sys
+import types
 
 import numpy as np
 import pytest
@@ -12,7 +14,7 @@ import torch
 
 from gisd.cli import main
 from gisd.envs.vector import make_vector
-from gisd.evaluation.evaluate import coverage_metrics, load_run
+from gisd.evaluation.evaluate import coverage_metrics, load_run, orbit_summary
 from gisd.evaluation.orbit import UndefinedOrbitError, orbit_consistency
 from gisd.evaluation.report import aggregate_curves, find_runs, write_report
 from gisd.nn.linear import EquivariantLinear
@@ -125,19 +127,31 @@ def test_eval_writes_its_files_and_reproduces_the_trainers_coverage(runs, tmp_pa
         assert (out / name).stat().st_size > 0, name
     result = json.loads((out / "eval.json").read_text())
     assert result["coverage"] == printed["coverage"]
+    assert result["orbit"]["horizon"] == 40 and result["orbit"]["orbit_error"] <= 1e-9
+    # beside the orbit error, the asymmetry of the evaluation skill set (4 trajectories) under each quarter turn
+    orbit = json.loads((out / "orbit.json").read_text())
+    assert set(orbit["set_asymmetry_by_element"]) == {"r", "r^2", "r^3"} and orbit["set_skills"] == 4
+    assert 0 <= result["orbit"]["set_asymmetry_cells"] <= 1 and result["orbit"]["set_asymmetry_trajectories"] >= 0
+    assert printed["orbit"]["set_asymmetry_cells"] == orbit["set_asymmetry_cells"]
     with open(runs / "gisd" / "metrics.csv") as f:
         last = list(csv.DictReader(f))[-1]
     # the same skills and start states as the trainer's last evaluation (4 = eval_skills)
     assert result["coverage"] == int(last["coverage"])
     assert result["coverage_frac"] == pytest.approx(float(last["coverage_frac"]))
-    assert result["orbit"]["horizon"] == 40 and result["orbit"]["orbit_error"] <= 1e-9
 
 
 def test_eval_prints_a_summary_into_the_run_folder(runs, capsys):
     assert main(["eval", str(runs / "metra"), "--skills", "3", "--orbit", "--horizon", "10"]) == 0
     text = capsys.readouterr().out
-    assert "coverage:" in text and "orbit (C4" in text
+    assert "coverage:" in text and "orbit (C4" in text and "skill set (3 skills)" in text
     assert (runs / "metra" / "eval" / "orbit.json").is_file()
+
+
+def test_the_skill_set_asymmetry_is_reported_where_the_z_indexed_orbit_error_is_undefined():
+    o = {"defined": False, "reason": "METRA's skills have dimension 3", "set_asymmetry_cells": 0.4,
+         "set_asymmetry_trajectories": 0.3, "set_skills": 48, "set_asymmetry_by_element": {}}
+    assert orbit_summary(o) == {"defined": False, "reason": o["reason"], "set_asymmetry_cells": 0.4,
+                                "set_asymmetry_trajectories": 0.3, "set_skills": 48}
 
 
 @pytest.mark.parametrize("damage", ["missing", "not a folder", "no config", "no checkpoint", "corrupted checkpoint",
@@ -170,16 +184,46 @@ def test_eval_refuses_a_bad_run_folder_in_one_line(runs, tmp_path, capsys, damag
 
 
 # ------------------------------------------------------------------ gisd report
-def fake_run(folder, algo, seed, coverage, steps=(1600, 3200, 4800), policy="equivariant"):
-    """A run folder with config.json and a metrics.csv of the given coverage values (no training)."""
+def fake_run(folder, algo, seed, coverage, steps=(1600, 3200, 4800), policy="equivariant", budget=None):
+    """A run folder with config.json (`steps` = budget, default TINY's) and a metrics.csv of the given coverage
+    values at the given env steps (no training); a first step of 0 is the evaluation before training (epoch 0)."""
     folder.mkdir(parents=True)
-    tiny_config(algo, seed=seed, policy=policy).save(folder / "config.json")
+    budget = {} if budget is None else {"steps": budget}
+    tiny_config(algo, seed=seed, policy=policy, **budget).save(folder / "config.json")
     with open(folder / "metrics.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=METRIC_FIELDS)
         w.writeheader()
-        for epoch, (x, c) in enumerate(zip(steps, coverage), 1):
+        for epoch, (x, c) in enumerate(zip(steps, coverage), 0 if steps[0] == 0 else 1):
             w.writerow({"epoch": epoch, "env_steps": x, "coverage": c, "coverage_frac": c / 1600})
     return folder
+
+
+@pytest.fixture
+def references(monkeypatch):
+    """gisd.evaluation.baselines replaced by one whose reference_coverage records its calls."""
+    calls = []
+
+    def reference_coverage(env, skills=48, draws=10, seed=0):
+        calls.append((env, skills, draws, seed))
+        return {"random": {"mean": 12.0, "std": 1.5, "frac_mean": 12 / 1600},
+                "straight-line": {"mean": np.float64(20.0), "std": 0.0, "frac_mean": 20 / 1600}}
+
+    monkeypatch.setitem(sys.modules, "gisd.evaluation.baselines",
+                        types.SimpleNamespace(reference_coverage=reference_coverage))
+    return calls
+
+
+def table(md: str, first: str) -> dict[str, list[str]]:
+    """The Markdown table whose header starts with `first`: {first cell of a row: its cells}."""
+    lines = md.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(f"| {first} |"))
+    rows = {}
+    for line in lines[start + 2:]:
+        if not line.startswith("|"):
+            break
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        rows[cells[0]] = cells
+    return rows
 
 
 def test_aggregate_curves_give_mean_and_standard_error_over_seeds(tmp_path):
@@ -209,23 +253,146 @@ def test_report_tables_steps_to_levels_and_downstream_returns(tmp_path, capsys):
     elsewhere.mkdir(parents=True)
     (elsewhere / "config.json").write_text(json.dumps({"run": str(tmp_path / "sweep" / "m0"), "task": "ant-multigoal"}))
     (elsewhere / "metrics.csv").write_text("epoch,env_steps,return\n1,1000,4.0\n")
-    assert main(["report", str(tmp_path), "--levels", "20,35"]) == 0
+    assert main(["report", str(tmp_path), "--levels", "20,35", "--no-references"]) == 0
     md = (tmp_path / "report.md").read_text()
-    row = next(line for line in md.splitlines() if line.startswith("| arena gisd-equivariant"))
-    cells = [c.strip() for c in row.strip("|").split("|")]
-    assert cells[1] == "2" and cells[3] == "35 ± 5"
-    assert cells[5] == "2,400 ± 800"  # 20 cells: seed 0 at 3,200, seed 1 at 1,600
-    assert cells[6] == "3,200 (1/2 seeds)"  # 35 cells: only seed 1, at 3,200
-    assert cells[7] == "1.5 (1/2 seeds)"  # downstream return of g0
-    assert "downstream return (downstream-multigoal)" in md
-    assert next(line for line in md.splitlines() if line.startswith("| arena metra")).split("|")[8].strip() == "4"
+    cov = table(md, "method")["arena gisd-equivariant"]
+    assert cov[1] == "2" and cov[3] == "s0: 30, s1: 40" and cov[4].startswith("35 [30, 40]")
+    # AUC over 1,600-4,800 steps: seed 0 (15 + 25) / 2 = 20, seed 1 (30 + 40) / 2 = 35
+    assert cov[6] == "27.5 [20, 35]"
+    assert table(md, "method")["arena metra"][4] == "7 (1 seed: no interval)"
+    reach = table(md, "method | 20 cells")
+    assert reach["arena gisd-equivariant"][1:] == ["2,400 (2/2 seeds)",  # seed 0 at 3,200, seed 1 at 1,600
+                                                   "3,200 (1/2 seeds)"]  # 35 cells: only seed 1, at 3,200
+    assert reach["arena metra"][1:] == ["not reached (0/1 seeds)"] * 2
+    downstream = table(md, "method | downstream return (downstream-multigoal) [95 % CI]")
+    assert downstream["arena gisd-equivariant"][1] == "1.5 (1 seed: no interval), 1/2 seeds"  # g0's
+    assert downstream["arena metra"][1] == "4 (1 seed: no interval), 1/1 seeds"
+    assert "needs ≥ 2 seeds each" in md  # one METRA seed: no test
+    assert "References skipped (--no-references)" in md
     assert (tmp_path / "report" / "coverage_arena.png").is_file()
     with open(tmp_path / "report" / "coverage_arena.csv") as f:
         assert len(list(csv.DictReader(f))) == 6
+    with open(tmp_path / "report" / "seeds_arena.csv") as f:
+        assert [r["coverage"] for r in csv.DictReader(f)] == ["30.0", "40.0", "7.0"]
     assert find_runs(tmp_path) == sorted([tmp_path / "g0", tmp_path / "g1", tmp_path / "sweep" / "m0"])
 
 
-def test_report_on_two_trained_runs(runs, capsys):
+def test_report_tests_gisd_against_metra_and_reads_the_skill_set_asymmetry(tmp_path):
+    for seed, (g, m) in enumerate([(30, 10), (32, 11), (31, 9)]):
+        fake_run(tmp_path / f"g{seed}", "gisd", seed, [g - 10, g])
+        fake_run(tmp_path / f"m{seed}", "metra", seed, [m - 5, m])
+        for run, cells in ((f"g{seed}", 0.0), (f"m{seed}", 0.2 + 0.01 * seed)):
+            (tmp_path / run / "eval").mkdir()
+            orbit = {"defined": True, "orbit_error": 0.0 if run[0] == "g" else 1.2, "summary_step": 100,
+                     "set_asymmetry_cells": cells, "set_asymmetry_trajectories": cells / 2}
+            (tmp_path / run / "eval" / "orbit.json").write_text(json.dumps(orbit))
+    write_report(tmp_path, references=False)
+    md = (tmp_path / "report.md").read_text()
+    tests = [row for row in md.splitlines() if row.startswith("| arena gisd-equivariant vs arena metra |")]
+    measures = {cells[1]: cells for cells in ([c.strip() for c in row.strip("|").split("|")] for row in tests)}
+    assert set(measures) == {"final coverage (cells)", "AUC (cells)", "skill-set asymmetry, cells",
+                             "skill-set asymmetry, trajectories"}
+    final = measures["final coverage (cells)"]
+    assert final[2] == "21" and final[3] == "3 vs 3"
+    assert float(final[4]) == pytest.approx(0.1) and float(final[5]) == pytest.approx(0.1)  # 2 / C(6, 3)
+    symmetry = table(md, "method | orbit error, z-indexed (scaled state) [95 % CI]")
+    assert symmetry["arena metra"][1].startswith("1.2 [1.2, 1.2], step 100, 3/3 seeds")
+    assert symmetry["arena metra"][2].startswith("0.21 [") and symmetry["arena gisd-equivariant"][2] == "0 [0, 0]"
+
+
+@pytest.mark.parametrize("mismatch", ["config steps", "steps reached"])
+def test_report_refuses_seeds_of_one_method_with_different_step_budgets(tmp_path, capsys, mismatch):
+    fake_run(tmp_path / "m0", "metra", 0, [5, 6, 7])
+    if mismatch == "config steps":
+        fake_run(tmp_path / "m1", "metra", 1, [5, 6, 7], budget=3200)
+    else:
+        fake_run(tmp_path / "m1", "metra", 1, [5, 6, 7, 8, 9], steps=(1600, 3200, 4800, 6400, 8000))
+    fake_run(tmp_path / "g0", "gisd", 0, [1, 2, 3, 4, 5], steps=(1600, 3200, 4800, 6400, 8000))  # another method: fine
+    err = one_line_error(capsys, ["report", str(tmp_path), "--no-references"])
+    assert "arena metra" in err and "m0 (steps 1,600, reached 4,800)" in err
+    other = "m1 (steps 3,200, reached 4,800)" if mismatch == "config steps" else "m1 (steps 1,600, reached 8,000)"
+    assert other in err
+    assert "g0" not in err and not (tmp_path / "report.md").exists()
+
+
+def test_report_accepts_seeds_one_epoch_apart_and_other_environments_with_other_budgets(tmp_path):
+    fake_run(tmp_path / "m0", "metra", 0, [5, 6, 7])
+    fake_run(tmp_path / "m1", "metra", 1, [5, 6, 7, 8], steps=(1600, 3200, 4800, 6400))  # one epoch further
+    assert write_report(tmp_path, references=False).is_file()
+
+
+def test_a_single_seed_draws_no_band_and_the_report_says_so(tmp_path, monkeypatch):
+    from gisd.evaluation import plots
+
+    drawn = {}
+    monkeypatch.setattr(plots, "plot_curves", lambda curves, path, **kw: drawn.setdefault(path.name, (curves, kw)))
+    fake_run(tmp_path / "g0", "gisd", 0, [10, 20, 30])
+    fake_run(tmp_path / "g1", "gisd", 1, [20, 40, 40])
+    fake_run(tmp_path / "m0", "metra", 0, [5, 6, 7])
+    md = write_report(tmp_path, references=False).read_text()
+    curves, _ = drawn["coverage_arena.png"]
+    assert curves["arena metra (1 seed, no band)"][2] is None
+    np.testing.assert_allclose(curves["arena gisd-equivariant"][2], [5, 10, 5])
+    assert "arena metra: 1 seed: no interval, no band" in md
+    assert table(md, "method")["arena metra"][5] == "7 (1 seed: no interval)"
+
+
+def test_plot_curves_shades_only_curves_with_an_error_and_labels_reference_lines(tmp_path, monkeypatch):
+    from gisd.evaluation import plots
+
+    figures = []
+    monkeypatch.setattr(plots, "save_figure", lambda fig, path: figures.append(fig))
+    x = np.array([0.0, 1600, 3200])
+    plots.plot_curves({"two seeds": (x, x / 100, np.ones(3)), "one seed": (x, x / 200, None)}, tmp_path / "c.png",
+                      xlabel="env steps", ylabel="cells",
+                      references={"random policy": 12.0, "straight-line skills": 20.0})
+    ax = figures[0].axes[0]
+    assert len(ax.collections) == 1  # one band
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels == ["two seeds", "one seed", "random policy (12)", "straight-line skills (20)"]
+
+
+def test_report_draws_references_caches_them_and_takes_levels_from_the_straight_line(tmp_path, references,
+                                                                                     monkeypatch):
+    from gisd.evaluation import plots
+
+    drawn = {}
+    real = plots.plot_curves
+    monkeypatch.setattr(plots, "plot_curves", lambda curves, path, **kw: (drawn.setdefault(path.name, kw),
+                                                                         real(curves, path, **kw)))
+    fake_run(tmp_path / "g0", "gisd", 0, [0, 10, 20, 30], steps=(0, 1600, 3200, 4800))  # with an epoch-0 row
+    fake_run(tmp_path / "g1", "gisd", 1, [0, 20, 40, 40], steps=(0, 1600, 3200, 4800))
+    md = write_report(tmp_path).read_text()
+    assert references == [("arena", 4, 10, 0)]  # at the runs' eval_skills
+    rows = table(md, "method")
+    assert rows["*random policy (reference)*"][4] == "12 ± 1.5 (std over draws)"
+    assert rows["*straight-line skills (reference)*"][7] == "1.25"
+    assert "AUC (cells, 0–4,800 steps)" in md
+    reach = table(md, "method | 20 cells (1× straight-line)")
+    assert list(reach["arena gisd-equivariant"][1:]) == ["2,400 (2/2 seeds)", "4,000 (2/2 seeds)",
+                                                         "3,200 (1/2 seeds)"]  # 20, 30 and 40 cells
+    assert drawn["coverage_arena.png"]["references"] == {"random policy": 12.0, "straight-line skills": 20.0}
+    assert drawn["coverage_frac_arena.png"]["references"] == {"random policy": 12 / 1600,
+                                                              "straight-line skills": 20 / 1600}
+    with open(tmp_path / "report" / "coverage_arena.csv") as f:
+        assert [r["env_steps"] for r in csv.DictReader(f)][:2] == ["0", "1600"]  # the step-0 point
+    cached = json.loads((tmp_path / "report" / "references.json").read_text())
+    assert cached["arena"]["references"]["straight-line"]["mean"] == 20.0
+    write_report(tmp_path)
+    assert len(references) == 1  # the second report reads the cache
+    assert main(["report", str(tmp_path), "--no-references"]) == 0
+    assert "References skipped" in (tmp_path / "report.md").read_text() and len(references) == 1
+
+
+def test_report_without_the_baselines_module_falls_back_to_levels_of_the_best_coverage(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "gisd.evaluation.baselines", None)  # as if not installed
+    fake_run(tmp_path / "g0", "gisd", 0, [10, 20, 30])
+    md = write_report(tmp_path).read_text()
+    assert "gisd.evaluation.baselines is not available" in md
+    assert "| method | 15 cells | 27 cells |" in md  # 50 % and 90 % of the best final mean, 30
+
+
+def test_report_on_two_trained_runs(runs, references, capsys):
     path = write_report(runs)
     md = path.read_text()
     assert "| method |" in md and "| arena metra |" in md and "| arena gisd-equivariant |" in md

@@ -45,7 +45,7 @@ def register(sub) -> None:
                    help="auto (default): equivariant over equivariant GISD skills, plain SAC otherwise")
     p.add_argument("--device", help="auto (default), cpu, cuda, cuda:N")
     p.add_argument("--fourier-figure", action="store_true", help="also draw fourier_skills.png (GISD skills only)")
-    p.add_argument("--set", dest="overrides", nargs="+", default=[], metavar="KEY=VALUE",
+    p.add_argument("--set", dest="overrides", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
                    help="override any downstream config field (e.g. hidden=512,512 lr=1e-4 num_envs=4 checkpoint_every=5)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=run)

@@ -21,7 +21,8 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print eval.json instead of a summary")
     p.add_argument("--video", action="store_true", help="also write video.gif of the (x, y) trajectories")
     p.add_argument("--orbit", action="store_true",
-                   help="also measure skill orbit consistency: rollouts of (g·s₀, g·z) against g·(rollout of (s₀, z))")
+                   help="also measure skill orbit consistency, rollouts of (g·s₀, g·z) against g·(rollout of "
+                        "(s₀, z)), and the asymmetry of the skill set, its trajectories against their image under g")
     p.add_argument("--horizon", type=_positive_int, help="steps compared by --orbit (default: the whole episode)")
     p.add_argument("--orbit-skills", type=_positive_int, default=8, help="skills compared by --orbit")
     p.add_argument("--out", type=Path, help="output folder (default RUN/eval)")
@@ -61,5 +62,9 @@ def summary(r: dict) -> str:
         lines.append(f"orbit ({o['group']}, {o['skills']} skills): error {o['orbit_error']:.2g} (scaled state{xy}) at step "
                      f"{o['summary_step']} of horizon {o['horizon']}; max {o['orbit_error_max']:.2g}; "
                      f"chaos horizon {o['chaos_horizon']}")
+    if o is not None and o.get("set_asymmetry_cells") is not None:
+        lines.append(f"skill set ({o['set_skills']} skills) against its image under every g ≠ e: cells "
+                     f"{o['set_asymmetry_cells']:.2g} (1 − IoU), trajectories {o['set_asymmetry_trajectories']:.2g} "
+                     f"(chamfer / extent)")
     lines.append(f"files in {r['out']}: " + ", ".join(r["files"].values()))
     return "\n".join(lines)

@@ -26,7 +26,7 @@ def register(sub) -> None:
     p.add_argument("--irreps", help="frequency mask of GISD skills, e.g. rot1")
     p.add_argument("--device", help="auto (default), cpu, cuda, cuda:N")
     p.add_argument("--precision", choices=["fp32", "bf16"], help="update-step matmuls of every run (default fp32)")
-    p.add_argument("--set", dest="overrides", nargs="+", default=[], metavar="KEY=VALUE",
+    p.add_argument("--set", dest="overrides", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
                    help="override a config field of every run, as in `gisd train --set`")
     p.add_argument("--workers", type=_positive_int,
                    help="runs at a time (local default: usable cores / --threads; on Ray: no cap)")

@@ -31,7 +31,7 @@ def register(sub) -> None:
                    help="update-step matmuls: fp32 (default) or bf16 autocast (GPUs, CPUs with AMX/AVX-512 BF16)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its last usable checkpoint (starts it if --out holds no run yet)")
-    p.add_argument("--set", dest="overrides", nargs="+", default=[], metavar="KEY=VALUE",
+    p.add_argument("--set", dest="overrides", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
                    help="override any config field, typed (e.g. hidden=256,256 lr=3e-4 eval_every=5)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=run)

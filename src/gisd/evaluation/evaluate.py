@@ -22,7 +22,7 @@ import torch
 from gisd.envs import declared, make
 from gisd.envs.vector import make_vector
 from gisd.errors import UserError
-from gisd.evaluation.coverage import coverage, region_coverage
+from gisd.evaluation.coverage import coverage, evaluation_skill_seed, region_coverage
 from gisd.training import checkpoint as ckpt
 from gisd.training.config import Config
 
@@ -115,10 +115,11 @@ def load_run(run_dir, device: str = "cpu"):
     return loaded.cfg, loaded.agent, loaded.epoch
 
 
-def evaluation_seeds(cfg: Config, seed: int | None = None) -> tuple[int, int]:
-    """(skill seed, start-state seed): the trainer's evaluation seeds, for the run's seed or another."""
+def evaluation_seeds(cfg: Config, epoch: int, seed: int | None = None) -> tuple[int | list[int], int]:
+    """(skill seed, start-state seed): the trainer's evaluation seeds after `epoch` epochs, for the run's seed
+    or another."""
     s = cfg.seed if seed is None else seed
-    return 10_000 + s, 20_000 + s
+    return evaluation_skill_seed(s, epoch, cfg.eval_skill_draw), 20_000 + s
 
 
 def rollout_skills(agent, env_name: str, z: np.ndarray, seed: int, deterministic: bool = True) -> dict[str, np.ndarray]:
@@ -174,7 +175,7 @@ def evaluate_run(run_dir, *, skills: int = METRA_SKILLS, seed: int | None = None
     except OSError as exc:
         raise UserError(f"cannot write to {out}: {exc.strerror or exc}") from None
 
-    skill_seed, env_seed = evaluation_seeds(cfg, seed)
+    skill_seed, env_seed = evaluation_seeds(cfg, loaded.epoch, seed)
     z = agent.sample_skills(skills, np.random.default_rng(skill_seed))
     traj = rollout_skills(agent, env_name, z, seed=env_seed)
     region = coverage_region(env_name)
@@ -195,6 +196,7 @@ def evaluate_run(run_dir, *, skills: int = METRA_SKILLS, seed: int | None = None
         result["files"]["video"] = "video.gif"
     if orbit:
         from gisd.evaluation.orbit import UndefinedOrbitError, orbit_consistency
+        from gisd.evaluation.set_symmetry import skill_set_asymmetry
 
         try:
             o = orbit_consistency(agent, cfg, env_name, skills=orbit_skills, horizon=horizon, seed=env_seed)
@@ -203,6 +205,8 @@ def evaluate_run(run_dir, *, skills: int = METRA_SKILLS, seed: int | None = None
         else:
             plots.plot_orbit_errors({method_name(cfg): o}, out / "orbit.png", title=f"skill orbit consistency, {what}")
             result["files"]["orbit_plot"] = "orbit.png"
+        # beside the z-indexed orbit error, which needs g·z, the symmetry of the skill set, which does not
+        o.update(skill_set_asymmetry(traj["xy"], spaces_of(env_name)[2]))
         ckpt.atomic_write_text(out / "orbit.json", json.dumps(o, indent=1) + "\n")
         result["files"]["orbit"] = "orbit.json"
         result["orbit"] = orbit_summary(o)
@@ -213,11 +217,12 @@ def evaluate_run(run_dir, *, skills: int = METRA_SKILLS, seed: int | None = None
 
 
 def orbit_summary(o: dict) -> dict:
-    """The scalars of an orbit_consistency result (its curves left out)."""
+    """The scalars of an orbit_consistency result and the skill set's asymmetry (the curves left out)."""
+    set_keys = ("set_asymmetry_cells", "set_asymmetry_trajectories", "set_skills")
     if not o.get("defined", True):
-        return {"defined": False, "reason": o.get("reason")}
+        return {"defined": False, "reason": o.get("reason"), **{k: o[k] for k in set_keys if k in o}}
     keys = ("defined", "group", "skills", "horizon", "chaos_horizon", "summary_step", "orbit_error", "orbit_error_max",
-            "orbit_error_xy", "skill_representation")
+            "orbit_error_xy", "skill_representation") + set_keys
     return {k: o[k] for k in keys if k in o}
 
 

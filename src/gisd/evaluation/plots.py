@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import matplotlib
@@ -48,13 +49,19 @@ def plot_skills(xy: np.ndarray, z: np.ndarray, path: Path, title: str = "", regi
     save_figure(fig, path)
 
 
-def plot_curves(curves: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]], path: Path, xlabel: str, ylabel: str,
-                title: str = "") -> None:
-    """curves: label -> (x, mean, standard error); shaded ± standard error."""
+def plot_curves(curves: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray | None]], path: Path, xlabel: str,
+                ylabel: str, title: str = "", references: dict[str, float] | None = None) -> None:
+    """curves: label -> (x, mean, standard error), shaded ± standard error; an SE of None draws no band.
+
+    references: label -> a level drawn as a labelled horizontal line (a random policy's coverage).
+    """
     fig, ax = plt.subplots(figsize=(6, 4))
     for label, (x, mean, se) in curves.items():
         (line,) = ax.plot(x, mean, label=label)
-        ax.fill_between(x, mean - se, mean + se, color=line.get_color(), alpha=0.25)
+        if se is not None:
+            ax.fill_between(x, mean - se, mean + se, color=line.get_color(), alpha=0.25)
+    for (label, level), style in zip((references or {}).items(), itertools.cycle(("--", ":", "-."))):
+        ax.axhline(level, color="0.3", ls=style, lw=1.0, label=f"{label} ({level:.3g})")
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=9)

@@ -42,7 +42,7 @@ from gisd.agents.skill_discovery import NonFiniteError, SkillAgent, check_finite
 from gisd.envs import ENVS, declared, env_id
 from gisd.envs.vector import make_vector
 from gisd.errors import UserError
-from gisd.evaluation.coverage import coverage, region_coverage
+from gisd.evaluation.coverage import coverage, evaluation_skill_seed, region_coverage
 from gisd.groups import FourierSpace
 from gisd.training import checkpoint as ckpt
 from gisd.training.buffer import EpisodeReplayBuffer
@@ -411,11 +411,8 @@ class Trainer:
         """Skills from the prior: fresh at every evaluation (METRA's protocol), or the same set every time
         (`eval_skill_draw=fixed`). Drawn from their own stream of (seed, epoch), so evaluating never changes
         the training run and a resumed run draws the same skills."""
-        if self.cfg.eval_skill_draw == "fixed":
-            rng = np.random.default_rng(10_000 + self.cfg.seed)
-        else:
-            rng = np.random.default_rng([10_000 + self.cfg.seed, self.epoch])
-        return self.agent.sample_skills(self.cfg.eval_skills, rng)
+        seed = evaluation_skill_seed(self.cfg.seed, self.epoch, self.cfg.eval_skill_draw)
+        return self.agent.sample_skills(self.cfg.eval_skills, np.random.default_rng(seed))
 
     def rollout(self, z: np.ndarray, deterministic: bool = True, seed: int = 0):
         if self.eval_env is None or self.eval_env.num_envs != len(z):

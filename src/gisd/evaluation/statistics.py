@@ -1,0 +1,146 @@
+"""Statistics of a comparison over seeds: interval estimates, areas under curves, tests between methods.
+
+Skill discovery is compared over a handful of seeds, so the report follows rliable (Agarwal et al.,
+2021): the interquartile mean (IQM, the mean of the middle half of the seeds, robust to one outlying
+seed) beside the mean, each with a 95 % percentile-bootstrap interval, and a permutation test of the
+difference of means between two methods. The resampling is scipy.stats'; these functions fix the
+statistic and the conventions, as plain functions of arrays.
+
+    lo, hi = bootstrap_interval(finals, iqm)             # None for fewer than 2 seeds
+    p = permutation_p_value(gisd_finals, metra_finals)   # two-sided, independent samples
+    auc = area_under_curve(env_steps, coverage)          # the curve's mean height, in cells
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+from scipy import stats
+
+CONFIDENCE = 0.95
+"""Level of every bootstrap interval."""
+RESAMPLES = 9999
+"""Bootstrap resamples, and the permutations a test draws when the partitions of the seeds outnumber them."""
+
+# scipy 1.15 renamed the seed argument of its resampling functions from random_state to rng
+_SEED_ARG = "rng" if "rng" in inspect.signature(stats.bootstrap).parameters else "random_state"
+
+
+def mean(values, axis: int = -1):
+    """The arithmetic mean along `axis`."""
+    return np.mean(values, axis=axis)
+
+
+def iqm(values, axis: int = -1):
+    """Interquartile mean: the mean after trimming 25 % of the values at each end (scipy.stats.trim_mean)."""
+    return stats.trim_mean(values, 0.25, axis=axis)
+
+
+def bootstrap_interval(values, statistic: Callable = mean, *, confidence: float = CONFIDENCE,
+                       resamples: int = RESAMPLES, seed: int = 0) -> tuple[float, float] | None:
+    """The percentile-bootstrap interval of `statistic` over seeds (scipy.stats.bootstrap); None for < 2 values.
+
+    The percentile method, as rliable uses, rather than scipy's default BCa: BCa's jackknife acceleration is
+    undefined or erratic for the 2-5 seeds typical here, and degenerate for identical values.
+
+    :param values: one number per seed.
+    :param statistic: a function of (array, axis), e.g. `mean` or `iqm`.
+    """
+    v = np.asarray(values, dtype=np.float64).ravel()
+    if v.size < 2:
+        return None
+    res = stats.bootstrap((v,), statistic, n_resamples=resamples, vectorized=True, confidence_level=confidence,
+                          method="percentile", **{_SEED_ARG: np.random.default_rng(seed)})
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def _difference_of_means(a, b, axis: int = -1):
+    return np.mean(a, axis=axis) - np.mean(b, axis=axis)
+
+
+def permutation_p_value(a, b, *, resamples: int = RESAMPLES, seed: int = 0) -> float:
+    """Two-sided p-value of the difference of means of two independent samples (scipy.stats.permutation_test).
+
+    The test is exact (every partition of the pooled seeds) when the partitions number at most `resamples`,
+    4 against 4 seeds giving 70; see `smallest_p_value` for what such a test can reach at all.
+
+    :raises ValueError: a sample with fewer than 2 values.
+    """
+    a, b = (np.asarray(x, dtype=np.float64).ravel() for x in (a, b))
+    if a.size < 2 or b.size < 2:
+        raise ValueError(f"a permutation test needs at least 2 values per sample, got {a.size} and {b.size}")
+    res = stats.permutation_test((a, b), _difference_of_means, permutation_type="independent", vectorized=True,
+                                 alternative="two-sided", n_resamples=resamples,
+                                 **{_SEED_ARG: np.random.default_rng(seed)})
+    return float(res.pvalue)
+
+
+def smallest_p_value(n_a: int, n_b: int, resamples: int = RESAMPLES) -> float:
+    """The smallest two-sided p-value `permutation_p_value` can return for samples of n_a and n_b seeds.
+
+    Exact: 2 / C(n_a + n_b, n_a), the observed split being the most extreme of the partitions; drawn
+    permutations: 2 / (resamples + 1).
+    """
+    partitions = math.comb(n_a + n_b, n_a)
+    return min(1.0, 2 / partitions if partitions <= resamples else 2 / (resamples + 1))
+
+
+def area_under_curve(steps, values, start: float | None = None, end: float | None = None) -> float:
+    """Trapezoid area under a curve over [start, end], divided by end − start: its mean height there.
+
+    For coverage against env steps this reads in cells: the coverage a method held on average along
+    training. The curve is interpolated linearly at `start` and `end` (default its first and last step).
+
+    :raises ValueError: fewer than 2 points, or [start, end] not inside the curve's steps.
+    """
+    x, y = np.asarray(steps, dtype=np.float64), np.asarray(values, dtype=np.float64)
+    if x.size < 2:
+        raise ValueError(f"an area under a curve needs at least 2 points, got {x.size}")
+    start = x[0] if start is None else float(start)
+    end = x[-1] if end is None else float(end)
+    if not x[0] <= start < end <= x[-1]:
+        raise ValueError(f"[{start:g}, {end:g}] is not a range inside the curve's steps [{x[0]:g}, {x[-1]:g}]")
+    inside = (x > start) & (x < end)
+    xs = np.concatenate([[start], x[inside], [end]])
+    ys = np.interp(xs, x, y)
+    return float(np.trapezoid(ys, xs) / (end - start))
+
+
+def steps_to_reach(steps, values, level: float) -> float | None:
+    """The first step whose value is at or above `level` (None if none is)."""
+    hit = np.flatnonzero(np.asarray(values, dtype=np.float64) >= level)
+    return float(np.asarray(steps)[hit[0]]) if hit.size else None
+
+
+def median_steps_to_reach(per_seed: Sequence[float | None]) -> tuple[float | None, int]:
+    """(median over the seeds that reached the level, how many did); (None, 0) when none did."""
+    reached = [s for s in per_seed if s is not None]
+    return (float(np.median(reached)) if reached else None), len(reached)
+
+
+@dataclass(frozen=True)
+class Summary:
+    """One measure of a method over its seeds: the values, mean and IQM with their bootstrap intervals."""
+
+    values: tuple[float, ...]
+    mean: float
+    mean_interval: tuple[float, float] | None
+    iqm: float
+    iqm_interval: tuple[float, float] | None
+
+    @property
+    def n(self) -> int:
+        return len(self.values)
+
+
+def summarise(values, seed: int = 0) -> Summary | None:
+    """Mean and IQM of one value per seed, each with a 95 % bootstrap interval; None for no values."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    if v.size == 0:
+        return None
+    return Summary(tuple(v.tolist()), float(v.mean()), bootstrap_interval(v, mean, seed=seed), float(iqm(v)),
+                   bootstrap_interval(v, iqm, seed=seed))

@@ -1,0 +1,151 @@
+"""The statistics of a comparison over seeds and the set-level symmetry measure, as the report states them:
+a permutation test cannot tell a method from itself and separates clearly different ones; a bootstrap
+interval holds its estimate and narrows with seeds; IQM, AUC and steps-to-reach are the hand-computed
+numbers; a skill set closed under C4 has no set asymmetry whatever its indexing, a one-sided set a large one."""
+
+import numpy as np
+import pytest
+
+from gisd.envs.arena import arena_symmetry
+from gisd.evaluation import statistics as st
+from gisd.evaluation.set_symmetry import (cell_set_asymmetry, set_asymmetry, skill_set_asymmetry,
+                                          trajectory_set_asymmetry)
+from gisd.groups import CyclicGroup, DihedralGroup, signed_permutation_representation
+
+C4 = CyclicGroup(4)
+QUARTER_TURN = signed_permutation_representation(C4, [([1, 0], [1, -1])])  # (x, y) -> (-y, x)
+
+
+# ------------------------------------------------------------------ permutation test
+def test_a_permutation_test_cannot_tell_a_set_of_runs_from_itself():
+    finals = np.array([410.0, 203.0, 198.0, 316.0])
+    assert st.permutation_p_value(finals, finals.copy()) == pytest.approx(1.0)
+
+
+def test_a_permutation_test_separates_clearly_different_methods():
+    rng = np.random.default_rng(0)
+    gisd, metra = 300 + 10 * rng.standard_normal(10), 200 + 10 * rng.standard_normal(10)
+    assert st.permutation_p_value(gisd, metra) < 0.01
+    assert st.permutation_p_value(metra, gisd) < 0.01  # two-sided
+
+
+def test_four_seeds_against_four_cannot_reach_below_two_in_seventy():
+    assert st.smallest_p_value(4, 4) == pytest.approx(2 / 70)
+    # fully separated 4 against 4: the exact test over all 70 partitions gives exactly that bound
+    assert st.permutation_p_value([10, 11, 12, 13], [0, 1, 2, 3]) == pytest.approx(2 / 70)
+    assert st.smallest_p_value(20, 20) == pytest.approx(2 / (st.RESAMPLES + 1))
+
+
+def test_a_permutation_test_refuses_a_single_seed():
+    with pytest.raises(ValueError, match="at least 2"):
+        st.permutation_p_value([1.0], [2.0, 3.0])
+
+
+# ------------------------------------------------------------------ bootstrap, IQM
+@pytest.mark.parametrize("statistic", [st.mean, st.iqm])
+def test_the_bootstrap_interval_holds_its_estimate_and_narrows_with_more_seeds(statistic):
+    rng = np.random.default_rng(1)
+    widths = []
+    for n in (4, 16, 64):
+        values = 250 + 50 * rng.standard_normal(n)
+        lo, hi = st.bootstrap_interval(values, statistic)
+        assert lo <= float(statistic(values)) <= hi
+        widths.append(hi - lo)
+    assert widths[0] > widths[1] > widths[2]
+
+
+def test_no_interval_from_one_seed():
+    assert st.bootstrap_interval([410.0]) is None
+    s = st.summarise([410.0])
+    assert (s.n, s.mean, s.iqm, s.mean_interval, s.iqm_interval) == (1, 410.0, 410.0, None, None)
+
+
+def test_identical_seeds_give_a_point_interval():
+    assert st.bootstrap_interval([3.0, 3.0, 3.0]) == (3.0, 3.0)
+
+
+def test_iqm_is_the_mean_of_the_middle_half():
+    values = np.array([100.0, 1, 7, 2, 6, 3, 5, 4])  # sorted 1..7, 100: the middle half is 3, 4, 5, 6
+    assert st.iqm(values) == pytest.approx(4.5)
+    assert st.mean(values) == pytest.approx(16.0)  # the outlier moves the mean, not the IQM
+
+
+# ------------------------------------------------------------------ curves
+def test_the_area_under_a_curve_is_the_trapezoid_over_the_step_range():
+    steps, cells = [0, 10, 30], [0, 10, 10]
+    assert st.area_under_curve(steps, cells) == pytest.approx((0.5 * 10 * 10 + 20 * 10) / 30)
+    # a sub-range is interpolated at its ends: 5 cells at step 5
+    assert st.area_under_curve(steps, cells, 5, 30) == pytest.approx((0.5 * (5 + 10) * 5 + 20 * 10) / 25)
+    assert st.area_under_curve([0, 100], [7, 7]) == pytest.approx(7.0)  # a flat curve reads as its height
+    with pytest.raises(ValueError, match="inside"):
+        st.area_under_curve(steps, cells, 0, 40)
+
+
+def test_steps_to_reach_is_the_first_evaluation_at_or_above_the_level():
+    steps, cells = [0, 800, 1600, 2400], [0, 5, 12, 9]
+    assert st.steps_to_reach(steps, cells, 10) == 1600
+    assert st.steps_to_reach(steps, cells, 12) == 1600  # at, not only above
+    assert st.steps_to_reach(steps, cells, 0) == 0  # an epoch-0 evaluation counts
+    assert st.steps_to_reach(steps, cells, 13) is None
+    assert st.median_steps_to_reach([1600, None, 800, 2400]) == (1600, 3)
+    assert st.median_steps_to_reach([None, None]) == (None, 0)
+
+
+# ------------------------------------------------------------------ set-level symmetry
+def base_trajectories(steps: int = 40) -> np.ndarray:
+    """Three skills from near the origin: a curve, a straight dash and a hook (3, T+1, 2), off the cell edges."""
+    t = np.linspace(0, 1, steps + 1)[:, None]
+    start = np.array([0.03, 0.07])
+    curve = start + np.hstack([12 * t, 5 * t ** 2])
+    dash = start + np.hstack([3 * t, 9 * t])
+    hook = start + np.hstack([7 * np.sin(3 * t), -4 * t])
+    return np.stack([curve, dash, hook])
+
+
+def orbit_of(xy: np.ndarray) -> np.ndarray:
+    """The trajectories and their four quarter turns (12 for three)."""
+    return np.concatenate([QUARTER_TURN.apply(g, xy) for g in C4.elements])
+
+
+def test_a_skill_set_closed_under_quarter_turns_has_no_set_asymmetry():
+    xy = orbit_of(base_trajectories())
+    assert xy.shape == (12, 41, 2)
+    m = set_asymmetry(xy, QUARTER_TURN)
+    assert m["set_asymmetry_cells"] == 0.0 and m["set_asymmetry_trajectories"] == pytest.approx(0.0, abs=1e-12)
+    assert set(m["set_asymmetry_by_element"]) == {repr(g) for g in C4.elements[1:]} and m["set_skills"] == 12
+
+
+def test_the_set_measure_ignores_which_skill_is_which():
+    """METRA's skills are not indexed equivariantly; a shuffled symmetric set is still symmetric."""
+    xy = orbit_of(base_trajectories())[np.random.default_rng(0).permutation(12)]
+    m = set_asymmetry(xy, QUARTER_TURN)
+    assert m["set_asymmetry_cells"] == 0.0 and m["set_asymmetry_trajectories"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_a_one_sided_skill_set_has_a_large_set_asymmetry():
+    t = np.linspace(0, 10, 41)
+    angles = np.linspace(-0.3, 0.3, 12)  # all twelve skills go to +x
+    xy = np.stack([np.stack([0.05 + t * np.cos(a), 0.05 + t * np.sin(a)], axis=-1) for a in angles])
+    m = set_asymmetry(xy, QUARTER_TURN)
+    assert m["set_asymmetry_cells"] > 0.9
+    assert m["set_asymmetry_trajectories"] > 0.5
+    quarter, half = (trajectory_set_asymmetry(xy, QUARTER_TURN, C4.element(k)) for k in (1, 2))
+    assert half > quarter  # the half turn sends the set furthest from itself
+
+
+def test_a_set_symmetric_under_rotations_is_not_symmetric_under_mirrors():
+    D4 = DihedralGroup(4)
+    rep = signed_permutation_representation(D4, [([1, 0], [1, -1]), ([0, 1], [1, -1])])  # turn; mirror y -> -y
+    xy = orbit_of(base_trajectories())  # the C4 orbit of a chiral set
+    by = set_asymmetry(xy, rep)["set_asymmetry_by_element"]
+    rotations = [repr(g) for g in D4.elements[1:4]]
+    mirrors = [repr(g) for g in D4.elements[4:]]
+    assert all(by[g]["cells"] == 0.0 for g in rotations)
+    assert all(by[g]["cells"] > 0.1 and by[g]["trajectories"] > 0.05 for g in mirrors)
+    assert cell_set_asymmetry(xy, rep, D4.element(0, 1)) == by[mirrors[0]]["cells"]
+
+
+def test_the_arena_declares_the_action_the_set_measure_uses_and_without_one_it_is_undefined():
+    xy = orbit_of(base_trajectories())
+    assert skill_set_asymmetry(xy, arena_symmetry())["set_asymmetry_cells"] == 0.0
+    assert skill_set_asymmetry(xy, None) == {"set_asymmetry_cells": None, "set_asymmetry_trajectories": None}
