@@ -404,3 +404,11 @@ def test_region_coverage_with_larger_cells():
     """With 2×2 cells [-30, 30)² has 900 cells; x = 30 is still outside, x = 29.999 inside."""
     assert coverage.region_coverage(np.array([[30.0, 0.0]]), REGION, cell=2.0) == 0.0
     assert coverage.region_coverage(np.array([[29.999, 0.0], [-30.0, -30.0]]), REGION, cell=2.0) == 2 / 900
+
+
+def test_a_region_off_the_cell_grid_counts_the_cells_it_overlaps_at_both_ends():
+    """(-2.5, 2.5)² overlaps cells -3..2 on each axis: 36 cells, the same at the low and the high end."""
+    region = (-2.5, 2.5, -2.5, 2.5)
+    assert coverage.region_coverage(np.array([[2.2, 0.0]]), region) == pytest.approx(1 / 36)
+    assert coverage.region_coverage(np.array([[-2.7, 0.0]]), region) == pytest.approx(1 / 36)
+    assert coverage.region_coverage(np.array([[3.1, 0.0]]), region) == 0.0

@@ -34,8 +34,9 @@ def region_coverage(xy: np.ndarray, region: tuple[float, float, float, float], c
     xmin, xmax, ymin, ymax = region
     if not (xmax > xmin and ymax > ymin):
         raise ValueError(f"region must have xmax > xmin and ymax > ymin, got {region}")
-    nx = int(np.ceil((xmax - xmin) / cell))
-    ny = int(np.ceil((ymax - ymin) / cell))
+    # the cells that overlap the region: [floor(xmin), ceil(xmax)) on the cell grid, so a region that does not
+    # line up with the grid is counted the same way at both ends
     x0, y0 = int(np.floor(xmin / cell)), int(np.floor(ymin / cell))
+    nx, ny = int(np.ceil(xmax / cell)) - x0, int(np.ceil(ymax / cell)) - y0
     inside = {(i, j) for i, j in visited_cells(xy, cell) if x0 <= i < x0 + nx and y0 <= j < y0 + ny}
     return len(inside) / (nx * ny)
