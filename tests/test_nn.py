@@ -16,6 +16,7 @@ from gisd.groups import (
     direct_sum,
     signed_permutation_representation,
 )
+from gisd.nn.members import member_linear
 from gisd.nn.policy import LOG_STD_BOUNDS
 from gisd.nn import (
     EquivariantGaussianPolicy,
@@ -96,8 +97,8 @@ def randomize_(module: nn.Module, seed: int = 0) -> nn.Module:
 def commutant_error(layer: EquivariantLinear) -> float:
     """max_g |ρ_out(g) W - W ρ_in(g)| and |ρ_out(g) b - b|, in float64."""
     with torch.no_grad():
-        W, b = layer.weights()
-    W, b = W.double().numpy(), None if b is None else b.double().numpy()
+        W, b = layer.weights()  # (members, out, in): the first member
+    W, b = W[0].double().numpy(), None if b is None else b[0].double().numpy()
     err = 0.0
     for g in layer.rep_in.group:
         err = max(err, np.abs(layer.rep_out(g) @ W - W @ layer.rep_in(g)).max())
@@ -171,8 +172,7 @@ class _Assemble(torch.nn.Module):
         self.layer = layer
 
     def forward(self, x):
-        W, b = self.layer.assemble()
-        return torch.nn.functional.linear(x, W, b)
+        return member_linear(x, *self.layer.assemble())
 
 
 def test_checker_flags_a_weight_off_the_commutant():
@@ -216,7 +216,7 @@ def test_cache_follows_optimizer_steps_and_no_grad_updates():
             out = net(x)
             h = x
             for m in net.layers:
-                h = torch.nn.functional.linear(h, *m.assemble()) if isinstance(m, EquivariantLinear) else m(h)
+                h = member_linear(h, *m.assemble()) if isinstance(m, EquivariantLinear) else m(h)
         net.train()
         return torch.equal(out, h)
 
@@ -254,7 +254,7 @@ def test_writes_through_data_need_clear_cache():
         layer.clear_cache()
         fresh = layer(x)
     assert not torch.allclose(stale, fresh)
-    assert torch.allclose(fresh, torch.nn.functional.linear(x, *layer.assemble()))
+    assert torch.allclose(fresh, member_linear(x, *layer.assemble()))
 
 
 # ---------------------------------------------------------------- MLPs and pooling

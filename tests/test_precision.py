@@ -14,6 +14,7 @@ from gisd.agents.networks import GroupAverage, mlp
 from gisd.agents.sac import make_adam
 from gisd.errors import UserError
 from gisd.groups import CyclicGroup, regular_representation
+from gisd.nn.members import member_linear
 from gisd.nn import EquivariantGaussianPolicy, EquivariantLinear, EquivariantMLP, InvariantMLP
 from gisd.training.config import Config
 
@@ -58,7 +59,7 @@ def test_weight_assembly_ignores_autocast():
     rot = G.irreps()[1]
     layer = EquivariantLinear(regular_representation(G) * 2, rot * 3)
     assert not layer.signed_permutation
-    w_ref = layer.assemble()[0]
+    w_ref = layer.assemble()[0][0]
     layer.clear_cache()
     with torch.autocast(**BF16):
         w = layer.weight
@@ -158,7 +159,7 @@ def test_cached_equivariant_weights_follow_a_fused_adam_step():
         after = layer(x)
         W, b = layer.assemble()
     assert not torch.equal(after, before)
-    assert torch.equal(after, torch.nn.functional.linear(x, W, b))
+    assert torch.equal(after, member_linear(x, W, b))
 
 
 def test_low_precision_weights_stay_in_the_commutant_and_pass_theta_its_gradient():

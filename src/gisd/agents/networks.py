@@ -36,8 +36,9 @@ from torch import nn
 
 from gisd.groups import Representation, direct_sum
 from gisd.nn import EquivariantGaussianPolicy, EquivariantMLP, FlipEquivariantCNN, InvariantMLP, PixelEncoder
+from gisd.nn.members import MemberLinear
 from gisd.nn.policy import LOG_STDS, bound_log_std
-from gisd.nn.precision import Float32Linear, init_linear, no_autocast
+from gisd.nn.precision import init_linear, no_autocast
 
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
 NETWORK_INITS = ("xavier", "torch")
@@ -83,20 +84,22 @@ class NetworkStyle:
 METRA_STYLE = NetworkStyle()
 
 
-def hidden_layers(in_dim: int, hidden: tuple[int, ...], activation=nn.ReLU, init: str = "torch") -> list[nn.Module]:
+def hidden_layers(in_dim: int, hidden: tuple[int, ...], activation=nn.ReLU, init: str = "torch", members: int = 1) -> list[nn.Module]:
     # the input layer computes in float32 also under autocast (gisd.nn.precision)
     layers, d = [], in_dim
     for i, h in enumerate(hidden):
-        layers += [init_linear((Float32Linear if i == 0 else nn.Linear)(d, h), init), activation()]
+        layers += [init_linear(MemberLinear(d, h, members=members, full_precision=i == 0), init), activation()]
         d = h
     return layers
 
 
 def mlp(in_dim: int, out_dim: int, hidden: tuple[int, ...], activation=nn.ReLU, init: str = "torch",
-        out_init: str | None = None) -> nn.Sequential:
-    # the output layer computes in float32 also under autocast
+        out_init: str | None = None, members: int = 1) -> nn.Sequential:
+    """An MLP of `members` independent networks (`gisd.nn.members`); the output layer computes in float32
+    also under autocast."""
     last = hidden[-1] if len(hidden) else in_dim
-    return nn.Sequential(*hidden_layers(in_dim, hidden, activation, init), init_linear(Float32Linear(last, out_dim), out_init or init))
+    out = MemberLinear(last, out_dim, members=members, full_precision=True)
+    return nn.Sequential(*hidden_layers(in_dim, hidden, activation, init, members), init_linear(out, out_init or init))
 
 
 class Normalizer(nn.Module):
@@ -174,8 +177,8 @@ class PlainActor(nn.Module):
         init, out_init = style.inits("actor")
         self.trunk = nn.Sequential(*hidden_layers(in_dim, hidden, style.activation, init))
         d = hidden[-1] if len(hidden) else in_dim
-        self.mean_head = init_linear(Float32Linear(d, action_dim), out_init)
-        self.log_std_head = init_linear(Float32Linear(d, action_dim), out_init)
+        self.mean_head = init_linear(MemberLinear(d, action_dim, full_precision=True), out_init)
+        self.log_std_head = init_linear(MemberLinear(d, action_dim, full_precision=True), out_init)
         self.log_std_mode = style.log_std
 
     def forward(self, x):

@@ -28,6 +28,7 @@ from torch import nn
 
 from gisd.groups import Irrep, Representation
 from gisd.nn.cache import AssembledModule
+from gisd.nn.members import member_linear
 from gisd.nn.precision import no_autocast
 
 _QUARTER_TURN = np.array([[0.0, -1.0], [1.0, 0.0]])
@@ -126,7 +127,7 @@ class _OrbitGather(torch.autograd.Function):
     @staticmethod
     def forward(ctx, theta, index, sign, members, member_sign):
         ctx.save_for_backward(members, member_sign)
-        W = theta.index_select(0, index)
+        W = theta.index_select(-1, index)
         return W if sign is None else W * sign.to(W.dtype)
 
     @staticmethod
@@ -135,11 +136,12 @@ class _OrbitGather(torch.autograd.Function):
 
 
 def _orbit_sum(grad: torch.Tensor, members: torch.Tensor, member_sign: torch.Tensor | None) -> torch.Tensor:
-    """dL/dθ from dL/d(S ⊙ θ[I]): each parameter's entries gathered, signed and summed."""
-    g = grad.reshape(-1).index_select(0, members.view(-1)).view(members.shape)
+    """dL/dθ (E, n_params) from dL/d(S ⊙ θ[I]) (E, ...): each parameter's entries gathered, signed and summed."""
+    E = grad.shape[0]
+    g = grad.reshape(E, -1).index_select(1, members.view(-1)).view(E, *members.shape)
     if member_sign is not None:
         g = g * member_sign.to(g.dtype)
-    return g.sum(0)
+    return g.sum(1)
 
 
 class _Reattached(torch.autograd.Function):
@@ -208,11 +210,13 @@ class EquivariantLinear(AssembledModule):
         see `gisd.nn.precision`).
     :param init: one of `INITS`, expressed in the commutant basis (`_row_scales`).
     :param relu_input: the input is a ReLU layer's output (its mean enters the init's scale, `_row_scales`).
+    :param members: E independent layers in one (`gisd.nn.members`): θ is (E, n_params), W (E, out, in).
     """
 
     def __init__(self, rep_in: Representation, rep_out: Representation, bias: bool = True, full_precision: bool = False,
-                 init: str = "torch", relu_input: bool = False):
+                 init: str = "torch", relu_input: bool = False, members: int = 1):
         super().__init__()
+        self.members = members
         if init not in INITS:
             raise ValueError(f"unknown init {init!r}; valid: {', '.join(INITS)}")
         self.init = init
@@ -243,11 +247,11 @@ class EquivariantLinear(AssembledModule):
             b_basis = Q_out[:, trivial]
             n_bias = b_basis.shape[1]
         self.n_params = n_params
-        self.theta = nn.Parameter(torch.empty(n_params))
+        self.theta = nn.Parameter(torch.empty(self.members, n_params))
         # int32 indices: half the memory of int64, and index_select is as fast
         self.register_buffer("_index", torch.as_tensor(index.reshape(-1), dtype=torch.int32), persistent=False)
-        members, member_sign = _orbit_members(index, sign, n_params)
-        self.register_buffer("_members", torch.as_tensor(members, dtype=torch.int32), persistent=False)
+        table, member_sign = _orbit_members(index, sign, n_params)
+        self.register_buffer("_members", torch.as_tensor(table, dtype=torch.int32), persistent=False)
         self.register_buffer("_member_sign", None if member_sign is None else torch.as_tensor(member_sign, dtype=torch.float32), persistent=False)
         # a permutation-only commutant (regular → regular) needs no sign multiply
         all_plus = bool(np.all(sign == 1))
@@ -257,7 +261,7 @@ class EquivariantLinear(AssembledModule):
         self._middle_shape = index.shape
         self._scales = torch.as_tensor(_row_scales(index, sign, n_params, relu_input and init != "torch"), dtype=torch.float32)
 
-        self.beta = nn.Parameter(torch.empty(n_bias)) if bias and n_bias else None
+        self.beta = nn.Parameter(torch.empty(self.members, n_bias)) if bias and n_bias else None
         if self.beta is not None and self.signed_permutation:
             self.register_buffer("_b_index", torch.as_tensor(b_index.reshape(-1)), persistent=False)
             self.register_buffer("_b_sign", torch.as_tensor(b_sign.reshape(-1), dtype=torch.float32), persistent=False)
@@ -270,35 +274,37 @@ class EquivariantLinear(AssembledModule):
         2 n_in/(n_in + n_out) · E[x²] for the xavier inits (Var W_ij = 2/(n_in + n_out))."""
         n_in, n_out = max(self.in_features, 1), self.out_features
         with torch.no_grad():
-            if self.init == "torch":
-                self.theta.copy_((torch.rand(self.n_params) * 2 - 1) * self._scales)
-            else:
-                std = self._scales * np.sqrt(2.0 * n_in / (n_in + n_out))
-                draw = torch.randn(self.n_params) if self.init == "xavier_normal" else (torch.rand(self.n_params) * 2 - 1) * np.sqrt(3.0)
-                self.theta.copy_(draw * std)
-            if self.beta is not None:
+            for e in range(self.members):  # each member drawn as a layer alone: weights, then bias
                 if self.init == "torch":
-                    self.beta.uniform_(-1 / np.sqrt(n_in), 1 / np.sqrt(n_in))
+                    self.theta[e].copy_((torch.rand(self.n_params) * 2 - 1) * self._scales)
                 else:
-                    self.beta.zero_()
+                    std = self._scales * np.sqrt(2.0 * n_in / (n_in + n_out))
+                    draw = torch.randn(self.n_params) if self.init == "xavier_normal" else (torch.rand(self.n_params) * 2 - 1) * np.sqrt(3.0)
+                    self.theta[e].copy_(draw * std)
+                if self.beta is not None:
+                    if self.init == "torch":
+                        self.beta[e].uniform_(-1 / np.sqrt(n_in), 1 / np.sqrt(n_in))
+                    else:
+                        self.beta[e].zero_()
 
     # ------------------------------------------------------------------ assembly
     def assemble(self) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """(W, b) freshly built from (theta, beta), differentiable: W = Q_out (S ⊙ θ[I]) Q_inᵀ."""
+        """(W, b) freshly built from (theta, beta), differentiable: W = Q_out (S ⊙ θ[I]) Q_inᵀ, (E, out, in)."""
+        E = self.theta.shape[0]
         if self.n_params:
-            W = _OrbitGather.apply(self.theta, self._index, self._sign, self._members, self._member_sign).view(self._middle_shape)
+            W = _OrbitGather.apply(self.theta, self._index, self._sign, self._members, self._member_sign).view(E, *self._middle_shape)
             if self._q_out is not None:
                 W = self._q_out.to(W.dtype) @ W @ self._q_in.to(W.dtype).T
         else:
-            W = self.theta.new_zeros(self.out_features, self.in_features)
+            W = self.theta.new_zeros(E, self.out_features, self.in_features)
         return W, self.assemble_bias()
 
     def assemble_bias(self) -> torch.Tensor | None:
         if self.beta is None:
             return None
         if self.signed_permutation:
-            return self.beta.index_select(0, self._b_index) * self._b_sign.to(self.beta.dtype)
-        return self._b_basis.to(self.beta.dtype) @ self.beta
+            return self.beta.index_select(-1, self._b_index) * self._b_sign.to(self.beta.dtype)
+        return self.beta @ self._b_basis.to(self.beta.dtype).T
 
     def theta_grad(self, grad_W: torch.Tensor) -> torch.Tensor:
         """dL/dθ from dL/dW, the adjoint of the assembly W = Q_out (S ⊙ θ[I]) Q_inᵀ."""
@@ -321,12 +327,14 @@ class EquivariantLinear(AssembledModule):
 
     @property
     def weight(self) -> torch.Tensor:
-        """The assembled W (out_features, in_features)."""
-        return self.weights()[0]
+        """The assembled W: (out_features, in_features), or (E, out_features, in_features) with E > 1 members."""
+        W = self.weights()[0]
+        return W[0] if self.members == 1 else W
 
     @property
     def bias(self) -> torch.Tensor | None:
-        return self.weights()[1]
+        b = self.weights()[1]
+        return b[0] if b is not None and self.members == 1 else b
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.shape[-1] != self.in_features:
@@ -337,12 +345,12 @@ class EquivariantLinear(AssembledModule):
         device = x.device.type
         if torch.is_autocast_enabled(device) and not self.full_precision:
             W, b = self.low_precision_weights(torch.get_autocast_dtype(device))
-            return F.linear(x, W, b)
+            return member_linear(x, W, b)
         W, b = self.weights()
         if self.full_precision and torch.is_autocast_enabled(device):
             with no_autocast(device):
-                return F.linear(x.to(W.dtype), W, b)
-        return F.linear(x, W, b)
+                return member_linear(x.to(W.dtype), W, b)
+        return member_linear(x, W, b)
 
     def low_precision_weights(self, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor | None]:
         """(W, b) in `dtype` for an autocast pass: W cast once per parameter change (autocast itself would
@@ -364,7 +372,7 @@ class EquivariantLinear(AssembledModule):
     def extra_repr(self) -> str:
         return (
             f"{self.rep_in.name} ({self.in_features}) → {self.rep_out.name} ({self.out_features}), "
-            f"{self.n_params} weight parameters, bias={self.beta is not None}"
+            f"{self.n_params} weight parameters, bias={self.beta is not None}, members={self.members}"
         )
 
 

@@ -15,7 +15,8 @@ from torch import nn
 
 from gisd.groups import PlanarGroup, Representation, regular_representation
 from gisd.nn.linear import EquivariantLinear
-from gisd.nn.precision import Float32Linear, init_linear
+from gisd.nn.members import MemberLinear
+from gisd.nn.precision import init_linear
 
 Hidden = Sequence["int | Representation"]
 
@@ -39,12 +40,14 @@ def hidden_representation(group: PlanarGroup, width: "int | Representation", act
     return regular_representation(group) * (width // group.order)
 
 
-def equivariant_trunk(rep_in: Representation, hidden: Hidden, activation, init: str) -> tuple[list[nn.Module], Representation]:
+def equivariant_trunk(rep_in: Representation, hidden: Hidden, activation, init: str,
+                      members: int = 1) -> tuple[list[nn.Module], Representation]:
     # the input layer computes in float32 also under autocast (gisd.nn.precision)
     layers, rep = [], rep_in
     for i, width in enumerate(hidden):
         nxt = hidden_representation(rep_in.group, width, activation)
-        layers += [EquivariantLinear(rep, nxt, full_precision=i == 0, init=init, relu_input=i > 0 and activation is nn.ReLU),
+        layers += [EquivariantLinear(rep, nxt, full_precision=i == 0, init=init, relu_input=i > 0 and activation is nn.ReLU,
+                                     members=members),
                    activation()]
         rep = nxt
     return layers, rep
@@ -58,17 +61,18 @@ class EquivariantMLP(nn.Module):
     :param hidden: hidden widths (multiples of |G|, made regular) or permutation representations.
     :param activation: a pointwise activation module class (or zero-argument factory).
     :param init, out_init: the hidden and output layers' initialisation (`gisd.nn.linear.INITS`).
+    :param members: E independent networks in one (`gisd.nn.members`).
     """
 
     def __init__(self, rep_in: Representation, rep_out: Representation, hidden: Hidden = (1024, 1024), activation=nn.ReLU,
-                 init: str = "torch", out_init: str | None = None):
+                 init: str = "torch", out_init: str | None = None, members: int = 1):
         super().__init__()
         if rep_in.group != rep_out.group:
             raise ValueError(f"EquivariantMLP: rep_in is a representation of {rep_in.group.name}, rep_out of {rep_out.group.name}")
         self.rep_in, self.rep_out = rep_in, rep_out
-        layers, last = equivariant_trunk(rep_in, hidden, activation, init)
+        layers, last = equivariant_trunk(rep_in, hidden, activation, init, members)
         head = EquivariantLinear(last, rep_out, full_precision=True, init=out_init or init,
-                                 relu_input=bool(layers) and activation is nn.ReLU)
+                                 relu_input=bool(layers) and activation is nn.ReLU, members=members)
         self.layers = nn.Sequential(*layers, head)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -124,20 +128,22 @@ class InvariantMLP(nn.Module):
     :param hidden: hidden widths (multiples of |G|) or regular representations; with no hidden layer the
         output is the invariant part of a linear map of the input.
     :param init, out_init: the hidden and output layers' initialisation (`gisd.nn.linear.INITS`).
+    :param members: E independent networks in one (`gisd.nn.members`).
     """
 
     def __init__(self, rep_in: Representation, out_dim: int = 1, hidden: Hidden = (1024, 1024), activation=nn.ReLU,
-                 init: str = "torch", out_init: str | None = None):
+                 init: str = "torch", out_init: str | None = None, members: int = 1):
         super().__init__()
         self.rep_in, self.out_dim = rep_in, out_dim
         out_init = out_init or init
-        layers, last = equivariant_trunk(rep_in, hidden, activation, init)
+        layers, last = equivariant_trunk(rep_in, hidden, activation, init, members)
         if layers:
-            readout = Float32Linear(last.size // rep_in.group.order, out_dim)
+            readout = MemberLinear(last.size // rep_in.group.order, out_dim, members=members, full_precision=True)
             init_linear(readout, out_init, gain=pooled_relu_gain(rep_in.group.order) if activation is nn.ReLU else 1.0)
             layers += [GroupPooling(last), readout]
         else:
-            layers = [EquivariantLinear(rep_in, rep_in.group.trivial_representation() * out_dim, full_precision=True, init=out_init)]
+            layers = [EquivariantLinear(rep_in, rep_in.group.trivial_representation() * out_dim, full_precision=True,
+                                        init=out_init, members=members)]
         self.layers = nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

@@ -70,10 +70,12 @@ class EquivariantGaussianPolicy(nn.Module):
     :param activation: the trunk's pointwise activation (METRA's policy: tanh).
     :param init, out_init: the trunk's and the heads' initialisation (`gisd.nn.linear.INITS`).
     :param log_std: one of `LOG_STDS`.
+    :param members: E independent policies in one (`gisd.nn.members`).
     """
 
     def __init__(self, rep_in: Representation, action_rep: Representation, hidden: Hidden = (1024, 1024),
-                 activation=nn.Tanh, init: str = "xavier_uniform", out_init: str = "xavier_normal", log_std: str = "clamp"):
+                 activation=nn.Tanh, init: str = "xavier_uniform", out_init: str = "xavier_normal", log_std: str = "clamp",
+                 members: int = 1):
         super().__init__()
         if not action_rep.is_signed_permutation:
             raise ValueError(
@@ -87,10 +89,10 @@ class EquivariantGaussianPolicy(nn.Module):
         self.rep_in, self.action_rep = rep_in, action_rep
         self.action_dim = action_rep.size
         self.log_std_mode = log_std
-        layers, last = equivariant_trunk(rep_in, hidden, activation, init)
+        layers, last = equivariant_trunk(rep_in, hidden, activation, init, members)
         self.trunk = nn.Sequential(*layers)
-        self.mean_head = EquivariantLinear(last, action_rep, full_precision=True, init=out_init)
-        self.log_std_head = EquivariantLinear(last, action_rep.abs(), full_precision=True, init=out_init)
+        self.mean_head = EquivariantLinear(last, action_rep, full_precision=True, init=out_init, members=members)
+        self.log_std_head = EquivariantLinear(last, action_rep.abs(), full_precision=True, init=out_init, members=members)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = self.trunk(x)

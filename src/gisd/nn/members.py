@@ -1,0 +1,114 @@
+"""Ensembles of independent networks computed in one batched pass: the twin critics, and many seeds at once.
+
+Every layer holds E members: a weight (E, out, in) and a bias (E, out). An input (E, B, in) gives member e
+the rows x[e]; a 2-D input (B, in) is shared by every member. A member's output is bit for bit what the
+same layer alone would give (one batched matmul computes each member's product exactly as a single matmul
+does), so an ensemble of E networks is E networks, computed together.
+
+A 2-D input to a one-member layer gives a 2-D output, so a single network reads as an ordinary one.
+Networks with members are built by building each member as a one-member network (its own initialisation,
+from its own random stream) and stacking them with `stack_members`.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from gisd.nn.precision import no_autocast
+
+
+def member_linear(x: torch.Tensor, W: torch.Tensor, b: torch.Tensor | None) -> torch.Tensor:
+    """y[e] = x[e] W[e]ᵀ + b[e] for W (E, out, in); x is (E, B, in), or (B, in) shared by all members."""
+    E = W.shape[0]
+    if x.dim() == 2:
+        if E == 1:
+            return F.linear(x, W[0], None if b is None else b[0])
+        x = x.expand(E, *x.shape)
+    if x.shape[0] != E:
+        raise ValueError(f"an input of {x.shape[0]} members for a layer of {E}")
+    if b is None:
+        return torch.bmm(x, W.transpose(1, 2))
+    return torch.baddbmm(b.unsqueeze(1), x, W.transpose(1, 2))
+
+
+class MemberLinear(nn.Module):
+    """E independent linear layers y[e] = W[e] x[e] + b[e], initialised like nn.Linear (each member alone).
+
+    :param full_precision: compute in float32 even inside an autocast region (a network's input and output
+        layers, see `gisd.nn.precision`).
+    """
+
+    def __init__(self, in_features: int, out_features: int, bias: bool = True, members: int = 1, full_precision: bool = False):
+        super().__init__()
+        self.in_features, self.out_features, self.members = in_features, out_features, members
+        self.full_precision = full_precision
+        self.weight = nn.Parameter(torch.empty(members, out_features, in_features))
+        self.bias = nn.Parameter(torch.empty(members, out_features)) if bias else None
+        self.reset_parameters()
+
+    def reset_parameters(self) -> None:
+        """nn.Linear's default for every member (its weight drawn first, then its bias)."""
+        with torch.no_grad():
+            for e in range(self.members):
+                ref = nn.Linear(self.in_features, self.out_features, bias=self.bias is not None)
+                self.weight[e].copy_(ref.weight)
+                if self.bias is not None:
+                    self.bias[e].copy_(ref.bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.shape[-1] != self.in_features:
+            raise ValueError(f"MemberLinear expects inputs of size {self.in_features}, got a last axis of {x.shape[-1]}")
+        if self.full_precision and torch.is_autocast_enabled(x.device.type):
+            with no_autocast(x.device.type):
+                return member_linear(x.to(self.weight.dtype), self.weight, self.bias)
+        return member_linear(x, self.weight, self.bias)
+
+    def extra_repr(self) -> str:
+        return f"{self.in_features} → {self.out_features}, members={self.members}, bias={self.bias is not None}"
+
+
+def members_of(module: nn.Module) -> int:
+    """The members E of a network (every parameter carries them on its first axis)."""
+    counts = {m.members for m in module.modules() if hasattr(m, "members") and isinstance(getattr(m, "members"), int)}
+    if len(counts) > 1:
+        raise ValueError(f"a network whose layers have different member counts {sorted(counts)}")
+    return counts.pop() if counts else 1
+
+
+def stack_members(modules: list[nn.Module]) -> nn.Module:
+    """One network of len(modules) members whose member e is modules[e] (each a one-member network of the
+    same architecture): parameters concatenated on their member axis, buffers taken from the first."""
+    if not modules:
+        raise ValueError("stack_members needs at least one network")
+    out = copy.deepcopy(modules[0])
+    params = [dict(m.named_parameters()) for m in modules]
+    names = list(params[0])
+    for p in params[1:]:
+        if list(p) != names or any(p[n].shape != params[0][n].shape for n in names):
+            raise ValueError("stack_members: the networks differ in architecture")
+    with torch.no_grad():
+        for name in names:
+            owner, attr = _owner(out, name)
+            setattr(owner, attr, nn.Parameter(torch.cat([p[name] for p in params]), requires_grad=params[0][name].requires_grad))
+    for m in out.modules():
+        if hasattr(m, "members") and isinstance(m.members, int):
+            m.members = m.members * len(modules)
+        if hasattr(m, "clear_cache"):
+            m.clear_cache()
+    return out
+
+
+def member_slice(state: dict[str, torch.Tensor], index: slice | list[int], param_names: set[str]) -> dict[str, torch.Tensor]:
+    """The members `index` of a state dict of stacked parameters (other entries, shared buffers, as they are)."""
+    return {k: (v[index] if k in param_names else v) for k, v in state.items()}
+
+
+def _owner(module: nn.Module, name: str) -> tuple[nn.Module, str]:
+    *path, attr = name.split(".")
+    for p in path:
+        module = getattr(module, p)
+    return module, attr
