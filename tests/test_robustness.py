@@ -140,14 +140,16 @@ def read_metrics(out: Path) -> list[dict]:
 
 def assert_same_metrics(out: Path, reference: Path) -> None:
     rows, ref = read_metrics(out), read_metrics(reference)
-    assert [r["epoch"] for r in rows] == [str(e) for e in range(1, EPOCHS + 1)], "a metrics row is missing or doubled"
+    # the step-0 evaluation, then every epoch, each once
+    assert [r["epoch"] for r in rows] == [str(e) for e in range(0, EPOCHS + 1)], "a metrics row is missing or doubled"
     for mine, theirs in zip(rows, ref):
         differ = {k: (mine[k], theirs[k]) for k in theirs if k not in WALL_CLOCK and mine[k] != theirs[k]}
         assert not differ, f"epoch {mine['epoch']} differs from the uninterrupted run: {differ}"
 
 
 def metrics_epochs(out: Path) -> int:
-    return len(read_metrics(out)) if (out / "metrics.csv").exists() else 0
+    """The training epochs in metrics.csv (the step-0 evaluation row aside)."""
+    return sum(int(r["epoch"]) >= 1 for r in read_metrics(out)) if (out / "metrics.csv").exists() else 0
 
 
 def newest_epoch(out: Path) -> int:
@@ -248,7 +250,7 @@ def test_killed_at_chosen_points_the_resumed_run_equals_the_uninterrupted_one(re
     events.Reload()
     steps = [e.step for e in events.Scalars("loss/phi")]
     assert sorted(steps) == [800 * e for e in range(1, EPOCHS + 1)]
-    ref = {int(r["env_steps"]): float(r["loss/phi"]) for r in read_metrics(reference.path)}
+    ref = {int(r["env_steps"]): float(r["loss/phi"]) for r in read_metrics(reference.path) if r["loss/phi"]}
     assert all(np.isclose(e.value, ref[e.step], rtol=1e-6) for e in events.Scalars("loss/phi"))
 
 
@@ -414,10 +416,10 @@ def test_a_nan_observation_stops_the_run_naming_it_and_its_step(tmp_path, capsys
 
     step, calls = ArenaVectorEnv._step, []
 
-    def step_with_a_nan(self, actions):  # the 50th training step of epoch 3 (each epoch: 100 training + 100 eval steps)
-        obs, info = step(self, actions)
+    def step_with_a_nan(self, actions):  # the 50th training step of epoch 3 (each epoch: 100 training + 100 eval
+        obs, info = step(self, actions)   # steps, after the 100 of the step-0 evaluation)
         calls.append(1)
-        if len(calls) == 2 * 200 + 50:
+        if len(calls) == 100 + 2 * 200 + 50:
             obs[5, 1] = np.nan
         return obs, info
 

@@ -52,7 +52,7 @@ def snapshot(folder: Path) -> dict:
 def assert_finished(run: Path, steps: int) -> None:
     assert json.loads((run / "done.json").read_text())["env_steps"] == steps
     epochs = [int(r["epoch"]) for r in metric_rows(run)]
-    assert epochs == list(range(1, steps // 800 + 1)), f"{run.name}: epochs {epochs}"
+    assert epochs == list(range(0, steps // 800 + 1)), f"{run.name}: epochs {epochs}"  # the step-0 evaluation first
 
 
 def free_port() -> int:
@@ -72,7 +72,7 @@ def test_two_seeds_train_in_their_own_worker_processes_and_average_to_mean_and_s
     rows = coverage_rows(tmp_path)
     assert list(rows[0]) == ["label", "env_steps", "mean", "se", "n"]
     assert {r["label"] for r in rows} == {"arena gisd-equivariant"}
-    assert [int(r["env_steps"]) for r in rows] == [800, 1600]
+    assert [int(r["env_steps"]) for r in rows] == [0, 800, 1600]  # the step-0 evaluation, then each epoch
     final = [float(metric_rows(run)[-1]["coverage"]) for run in runs]
     last = rows[-1]
     assert int(last["n"]) == 2

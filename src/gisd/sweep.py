@@ -35,13 +35,12 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 from gisd.errors import UserError
+from gisd.runs.lock import hold
 
 DONE = "done.json"
 """Written atomically in a run folder when the run has reached its `steps`."""
 LOG = "train.log"
 """A run's own stdout and stderr (warnings, the traceback of a failure), appended at every attempt."""
-LOCK = ".lock"
-"""Held (flock) by the process training the run, so two sweeps never train one folder at once."""
 
 INSTALL_RAY = "pip install 'gisd[ray]'"
 RAY_PROBE_TIMEOUT_S = 5.0
@@ -187,7 +186,7 @@ def run_one(spec: RunSpec) -> RunResult:
         if run_state(spec) == "finished":
             return _summary(spec, "finished", t0)
         folder.mkdir(parents=True, exist_ok=True)
-        with _exclusive(folder), _output_to(folder / LOG):
+        with hold(folder, "sweep run"), _output_to(folder / LOG):
             return _train(spec, t0)
     except UserError as exc:
         return RunResult(spec.name, "failed", error=_one_line(exc), seconds=time.monotonic() - t0)
@@ -241,21 +240,6 @@ def _limit_threads(n: int) -> None:
     torch.set_num_threads(n)
     with suppress(RuntimeError):  # allowed only before any inter-op work
         torch.set_num_interop_threads(n)
-
-
-@contextmanager
-def _exclusive(folder: Path):
-    import fcntl
-
-    f = open(folder / LOCK, "a")
-    try:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise UserError(f"{folder} is being trained by another process") from None
-        yield
-    finally:
-        f.close()
 
 
 @contextmanager

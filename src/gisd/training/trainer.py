@@ -44,7 +44,9 @@ from gisd.envs.vector import make_vector
 from gisd.errors import UserError
 from gisd.evaluation.coverage import coverage, evaluation_skill_seed, region_coverage
 from gisd.groups import FourierSpace
+from gisd.runs.lock import hold
 from gisd.training import checkpoint as ckpt
+from gisd.training import provenance
 from gisd.training.buffer import EpisodeReplayBuffer
 from gisd.training.config import Config
 
@@ -268,6 +270,19 @@ class Trainer:
         check_seed(cfg.seed)
         self.cfg, self.out = cfg, Path(out)
         self.device = resolve_device(cfg.device)
+        if resume and self.out.exists() and not self.out.is_dir():
+            raise UserError(f"--resume: {self.out} is not a folder")
+        if not resume:
+            self._check_writable()
+        self._lock = hold(self.out, "run")  # before the folder is read for resuming or written
+        try:
+            self._build(resume)
+        except BaseException:
+            self._lock.release(abandon=True)
+            raise
+
+    def _build(self, resume: bool) -> None:
+        cfg = self.cfg
         self.resume = resume and self._check_resumable()
         if not self.resume:
             self._check_creatable()
@@ -311,9 +326,12 @@ class Trainer:
         return True
 
     def _check_creatable(self) -> None:
-        """Refuse, before anything is built, a folder that holds a run already or cannot be made."""
+        """Refuse, before anything is built, a folder that holds a run already."""
         if (self.out / "config.json").exists():
             raise UserError(f"{self.out} already holds a run; pass --resume to continue it or choose another --out")
+
+    def _check_writable(self) -> None:
+        """Refuse a folder that cannot be made, before anything is written."""
         existing = next((p for p in (self.out, *self.out.absolute().parents) if p.exists()), None)
         if existing is not None and not existing.is_dir():
             raise UserError(f"cannot write to {self.out}: {existing} is not a folder")
@@ -324,12 +342,14 @@ class Trainer:
         try:
             self.out.mkdir(parents=True, exist_ok=True)
             self.cfg.save(self.out / "config.json")
+            provenance.record(self.out, threads=self.cfg.threads)
         except OSError as exc:
             raise UserError(f"cannot write to {self.out}: {exc.strerror or exc}") from None
 
     def _restore(self) -> None:
         self.resumed_from = restore_newest(self.out, self._apply)
         self.metrics.truncate_after(self.epoch)
+        provenance.record(self.out, resumed_at=self.env_steps, threads=self.cfg.threads)
 
     def _apply(self, state: dict, path: Path) -> None:
         try:
@@ -368,6 +388,7 @@ class Trainer:
         self.env.close()
         if self.eval_env is not None:
             self.eval_env.close()
+        self._lock.release()
 
     # ---------------------------------------------------------------- collection and evaluation
     @contextmanager

@@ -1,0 +1,117 @@
+"""What made a run: provenance.json in every run folder (skill training and downstream).
+
+    {"git_commit": "4dc54a4…", "git_dirty": false, "python": "3.11.9", "torch": "2.13.0+cpu",
+     "mujoco": "3.3.0", "numpy": "2.2.6", "gymnasium": "1.2.0", "platform": "Linux-6.1.0-x86_64-with-glibc2.36",
+     "recorded_at": "2025-01-01T12:00:00+00:00", "torch_threads": 1, "config_threads": 1,
+     "resumes": [{…the same fields…, "resumed_at": 16000}]}
+
+The top level is written once, when the folder is created; every `--resume` appends an entry to
+`resumes` with the env step it continued from, so a run continued on another machine, another torch or
+another thread count says so. The commit is that of the checkout the installed `gisd` package was
+imported from, and `git_dirty` whether that checkout had uncommitted changes (untracked files included);
+both are "unknown" when the package does not sit in a git checkout or git cannot answer. Recording never
+stops a run for want of git or a version; only a folder it cannot write is an error.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import subprocess
+import sys
+from datetime import datetime, timezone
+from importlib import metadata
+from pathlib import Path
+
+import torch
+
+from gisd.errors import UserError
+from gisd.training.checkpoint import atomic_write_text
+
+FILE = "provenance.json"
+UNKNOWN = "unknown"
+GIT_TIMEOUT_S = 5.0
+PACKAGES = ("torch", "mujoco", "numpy", "gymnasium")
+
+
+def _source_folder() -> Path:
+    import gisd
+
+    return Path(gisd.__file__).resolve().parent
+
+
+def _git(*args: str) -> str | None:
+    """git's stdout in the package's source folder, or None when git is missing, slow or fails."""
+    try:
+        done = subprocess.run(["git", *args], cwd=_source_folder(), capture_output=True, text=True,
+                              timeout=GIT_TIMEOUT_S, check=False)
+    except (OSError, subprocess.SubprocessError, ValueError):
+        return None
+    return done.stdout if done.returncode == 0 else None
+
+
+def git_state() -> tuple[str, bool | str]:
+    """(commit, dirty) of the checkout holding the package's source; "unknown" for what git cannot say.
+    A package installed into a folder that some other repository happens to contain (a virtual
+    environment inside a project) is not tracked there, so its commit is "unknown", not that project's."""
+    if _git("ls-files", "--error-unmatch", "__init__.py") is None:
+        return UNKNOWN, UNKNOWN
+    commit = (_git("rev-parse", "HEAD") or "").strip() or UNKNOWN
+    # no optional locks: a status refreshing the index would hold index.lock against a commit made meanwhile
+    status = _git("--no-optional-locks", "status", "--porcelain")
+    return commit, (UNKNOWN if status is None else bool(status.strip()))
+
+
+def _version(name: str) -> str:
+    """The imported module's own version when it is loaded (what the run actually uses), else the
+    installed distribution's; "unknown" when neither can be found."""
+    module = sys.modules.get(name)
+    version = getattr(module, "__version__", None)
+    if isinstance(version, str):
+        return version
+    try:
+        return metadata.version(name)
+    except (metadata.PackageNotFoundError, ValueError):
+        return UNKNOWN
+
+
+def describe() -> dict:
+    """The source, the software and the thread count this process trains with."""
+    commit, dirty = git_state()
+    return {"git_commit": commit, "git_dirty": dirty, "python": platform.python_version(),
+            **{name: _version(name) for name in PACKAGES}, "platform": platform.platform(),
+            "recorded_at": datetime.now(timezone.utc).isoformat(timespec="seconds"), "torch_threads": torch.get_num_threads()}
+
+
+def read(folder) -> dict | None:
+    """The folder's provenance.json, or None when it has none or it cannot be read as one."""
+    try:
+        data = json.loads((Path(folder) / FILE).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def record(folder, resumed_at: int | None = None, *, threads: int | None = None) -> dict:
+    """Write what made the run into `folder`/provenance.json (atomically) and return the file's contents.
+
+    :param resumed_at: None when the folder has just been created (the file is started afresh); else the
+        env step a `--resume` continued from, appended to `resumes`.
+    :param threads: the run config's thread setting (`threads`, or a downstream run's `torch_threads`),
+        recorded beside torch's actual count because 0 means "torch's default", which varies by machine.
+    """
+    path = Path(folder) / FILE
+    entry = {**describe(), "config_threads": threads}
+    if resumed_at is None:
+        data = {**entry, "resumes": []}
+    else:
+        # a run created before provenance was recorded: what made its start is not known
+        data = read(folder) or {**dict.fromkeys(entry, UNKNOWN), "resumes": []}
+        if not isinstance(data.get("resumes"), list):
+            data["resumes"] = []
+        data["resumes"].append({**entry, "resumed_at": int(resumed_at)})
+    try:
+        atomic_write_text(path, json.dumps(data, indent=2) + "\n")
+    except OSError as exc:
+        raise UserError(f"cannot write {path}: {exc.strerror or exc}") from None
+    return data
