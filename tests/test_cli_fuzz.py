@@ -63,6 +63,7 @@ LONG_WORK = {
     "downstream": [("gisd.downstream.hierarchical", "Downstream.collect_epoch")],
     "sweep": [("gisd.sweep", "run_sweep")],
     "check-symmetry": [("gisd.envs.checker", "check_symmetry")],  # run for real when small, see `bounded`
+    "baseline": [("gisd.evaluation.baselines", "rollout")],
 }
 
 
@@ -394,6 +395,7 @@ def minimal_lines(f, fresh: str = "@fresh") -> dict[str, list[str]]:
         "downstream": ["downstream", str(f["ant_run"]), "--task", "ant-multigoal", "--out", fresh],
         "sweep": ["sweep", "--env", "arena", "--algos", "gisd", "--seeds", "0", "--steps", "800", "--out", fresh],
         "check-symmetry": ["check-symmetry", "--env", "arena", "--samples", "2", "--reset-samples", "0"],
+        "baseline": ["baseline", "--env", "arena", "--skills", "2", "--draws", "1"],
     }
 
 

@@ -132,7 +132,8 @@ def test_the_skill_changes_only_every_k_steps_and_is_unit_length(gisd_skills, k)
 
 def test_the_semi_mdp_is_invariant_over_equivariant_skills(gisd_skills):
     """Theorem 2: from g·s with skill g·z, K steps of the frozen equivariant skill policy reach g·s' and earn
-    the same reward (up to float32 round-off in the policy, amplified by the contacts over K steps)."""
+    the same reward (up to float32 round-off in the policy, amplified by the contacts over K steps: ~1e-4 after
+    25 steps, against the ≥ 0.1 the Ant moves and the O(1) error of a wrong group action)."""
     envs = TaskEnvs(TASKS["ant-multigoal"], 2)
     sym, rep = envs.symmetry, gisd_skills.space.representation
     envs.reset([5, 5])
@@ -146,7 +147,7 @@ def test_the_semi_mdp_is_invariant_over_equivariant_skills(gisd_skills):
     z = np.concatenate([z, rep.apply(g, z)])
     ep = rollout(envs, gisd_skills, lambda o: (z, z), 25, obs, high_level_steps=1)
     assert np.abs(ep.obs[1][0] - obs[0]).max() > 0.1  # the Ant moved
-    np.testing.assert_allclose(ep.obs[1][1], sym.act_obs(g, ep.obs[1][0]), atol=1e-6)
+    np.testing.assert_allclose(ep.obs[1][1], sym.act_obs(g, ep.obs[1][0]), atol=2e-3)
     assert ep.rewards[0, 0] == ep.rewards[1, 0] > 0
     envs.close()
 

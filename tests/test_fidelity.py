@@ -209,13 +209,13 @@ def test_evaluation_skills_are_drawn_fresh_at_every_evaluation(tmp_path):
 
 
 # ---------------------------------------------------------------- side by side on the same Ant states
-def output_scales(algo, policy, states, seeds=range(12)):
+def output_scales(algo, policy, states, seeds=range(32)):
     rng = np.random.default_rng(0)
     z = torch.as_tensor(rng.standard_normal((len(states), 2)), dtype=torch.float32)
     z = z / z.norm(dim=-1, keepdim=True)
     log_std, phi, q = [], [], []
     for seed in seeds:
-        agent = agent_for(algo, policy, seed=seed)
+        agent = agent_for(algo, policy, hidden=(128, 128), seed=seed)  # xavier's scale does not depend on the width
         with torch.no_grad():
             mean, ls = agent.actor(states, z)
             log_std.append(float(ls.mean()))

@@ -25,11 +25,14 @@ def register(sub) -> None:
                                    "equivariant over GISD skills, plain SAC over METRA's. Writes config.json, metrics.csv, "
                                    "tb/ and checkpoints ckpt_<epoch>.pt (every checkpoint_every epochs, at the end, and "
                                    "on SIGINT/SIGTERM, after which it exits with 130/143) into --out, and at the end "
-                                   "highlevel.pt and transfer.json (per-quadrant returns). --resume continues a run "
-                                   "from its last checkpoint exactly as if it had not stopped.")
+                                   "highlevel.pt, transfer.json (per-quadrant returns beside a random-skill and a "
+                                   "stand-still reference on the same episodes, with permutation tests) and "
+                                   "returns.png. --resume continues a run from its last checkpoint exactly as if "
+                                   "it had not stopped.")
     p.add_argument("run", type=Path, metavar="RUN", help="a skill run folder made by `gisd train`")
     p.add_argument("--task", required=True, choices=list(TASKS),
-                   help="ant-multigoal (needs ant skills) or quadruped-goal (needs quadruped skills)")
+                   help="ant-multigoal (needs ant skills), quadruped-goal (quadruped skills) or quadruped-state-goal "
+                        "(quadruped-state skills)")
     p.add_argument("--out", type=Path, required=True, help="folder for the downstream run")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its last usable checkpoint (starts it if --out holds no run "
@@ -44,7 +47,9 @@ def register(sub) -> None:
     p.add_argument("--high-level", dest="high_level", choices=["auto", "equivariant", "plain"],
                    help="auto (default): equivariant over equivariant GISD skills, plain SAC otherwise")
     p.add_argument("--device", help="auto (default), cpu, cuda, cuda:N")
-    p.add_argument("--fourier-figure", action="store_true", help="also draw fourier_skills.png (GISD skills only)")
+    p.add_argument("--fourier-figure", action="store_true",
+                   help="also draw fourier_skills.png, and measure the skills for 64 mirrored goal pairs "
+                        "(fourier_pairs.png, fourier_pairs.json) (GISD skills only)")
     p.add_argument("--set", dest="overrides", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
                    help="override any downstream config field (e.g. hidden=512,512 lr=1e-4 num_envs=4 checkpoint_every=5)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -106,10 +111,35 @@ def run(args) -> int:
         per = ", ".join(f"{q}: {v['return']:.1f} ± {v['stderr']:.1f}" for q, v in result["quadrants"].items())
         print(f"transfer (trained on {result['trained_on']}; mean return ± s.e. over {result['episodes']} episodes): {per}"
               f"; {args.out / 'transfer.json'}", flush=True)
+        print(f"references on the same episodes ({result['trained_on']}): {reference_line(result)}", flush=True)
+        from gisd.downstream.figures import returns_figure
+
+        print(f"returns figure: {returns_figure(ds, result)}", flush=True)
         if args.fourier_figure:
-            from gisd.downstream.figures import fourier_skill_figure
+            from gisd.downstream.figures import fourier_skill_figure, goal_pair_figure
 
             print(f"Fourier-skill figure: {fourier_skill_figure(ds)}", flush=True)
+            path, pairs = goal_pair_figure(ds)
+            m, u = pairs["mirrored"], pairs["unrelated"]
+            print(f"skills for {pairs['pairs']} goal pairs (goal, g·goal), mean |z(g·goal) − ρ(g)z(goal)|: invariant "
+                  f"{_number(m['invariant'])} (unrelated pairs {_number(u['invariant'])}), equivariant "
+                  f"{_number(m['equivariant'])} (unrelated {_number(u['equivariant'])}); {path}", flush=True)
     finally:
         ds.close()
     return 0
+
+
+def reference_line(result: dict) -> str:
+    """The policy's return on its training goals beside its references', and the permutation tests, as one line."""
+    q = result["quadrants"][result["trained_on"]]
+    parts = [f"policy {q['return']:.1f}", f"random skill {q['random_skill']['return']:.1f}",
+             f"stand still {q['stand_still']['return']:.1f}", f"p (policy vs random skill) {_number(q['p_vs_random_skill'])}"]
+    test = result.get("orbit_test")
+    if test and test["p_value"] is not None:
+        parts.append(f"orbit images {test['images']} {test['return_images']:.1f} vs quadrant {test['trained']} "
+                     f"{test['return_trained']:.1f}: p {_number(test['p_value'])}")
+    return ", ".join(parts)
+
+
+def _number(x) -> str:
+    return "n/a" if x is None else f"{x:.3g}"

@@ -18,8 +18,10 @@ def register(sub) -> None:
     p = sub.add_parser("train", help="train skills (METRA or GISD); plain `gisd train` runs a few-minute CPU demo",
                        description="Train a skill-discovery run. Options left out come from the preset "
                                    f"(default {DEFAULT_PRESET}, or ENV-ALGO when --env/--algo are given).")
-    p.add_argument("--preset", help="ant-metra, ant-gisd, quadruped-metra, quadruped-gisd, arena-metra, arena-gisd")
-    p.add_argument("--env", help="environment short name (arena, ant, quadruped, …)")
+    from gisd.training.config import PRESETS
+
+    p.add_argument("--preset", help=", ".join(PRESETS))
+    p.add_argument("--env", help="environment short name (arena, maze, ant, quadruped, …)")
     p.add_argument("--algo", choices=["metra", "gisd"])
     p.add_argument("--policy", choices=["equivariant", "partial", "plain"], help="GISD's SAC variant")
     p.add_argument("--irreps", help="frequency mask of GISD skills, e.g. rot1, trivial, 'trivial,flip,trivial,flip'")

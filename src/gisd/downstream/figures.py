@@ -1,4 +1,6 @@
-"""The Fourier-skill figure: the skills π^h picks for a goal and for its turned (or mirrored) copy.
+"""Figures of a downstream run: the Fourier-skill figures and the returns beside their references.
+
+The Fourier-skill figure: the skills π^h picks for a goal and for its turned (or mirrored) copy.
 
 From one start state, the high-level policy runs once toward the task's goals and once toward g·goals
 (g the group's generator: the mirror of C2, the quarter turn of C4). An equivariant π^h picks
@@ -6,16 +8,26 @@ z(g·goal) ≈ ρ_Z(g) z(goal) while the states are still related by g: the inva
 irreps) match and the equivariant ones move with g (a sign flip for C2's `flip`, a 90° turn for C4's
 `rot1`). The start state itself is not exactly symmetric, and the dynamics amplify the difference,
 so the two runs drift apart over the high-level steps (the paper's Quadruped figure: t = 0, 1 agree, t = 2 drifts).
+
+The same claim as a measurement over many goals (`goal_pair_skills`, fourier_pairs.png/.json): from one start
+that the group leaves fixed, the first skill for each of 64 goal pairs (goal, g·goal), split into its invariant
+and its equivariant coordinates, against unrelated goal pairs as the reference.
+
+The returns figure (returns.png): the evaluation return over training and the final return per quadrant,
+each beside the references (a random skill every K steps, standing still) on the same episodes.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 
-from gisd.downstream.hierarchical import Downstream, TaskEnvs, episode_seeds, load_downstream, rollout
+from gisd.downstream.hierarchical import Downstream, TaskEnvs, episode_seeds, load_downstream, rollout, stack_obs
+from gisd.envs import make
 from gisd.errors import UserError
+from gisd.training import checkpoint as ckpt
 
 INVARIANT_COLOUR, EQUIVARIANT_COLOUR = "tab:blue", "tab:orange"
 
@@ -99,4 +111,189 @@ def fourier_skill_figure(downstream, path: Path | None = None, steps: int = 4, s
     data = mirrored_goal_skills(run, steps=steps, seed=seed)
     path = Path(path) if path is not None else run.out / "fourier_skills.png"
     plot_fourier_skills(data, run.skills.space, path, figure_title(run, data["g"]))
+    return path
+
+
+# ---------------------------------------------------------------------------------------- mirrored goal pairs
+def invariant_start(env):
+    """The task observation at s̄ = (1/|G|) Σ_g g·s, s a reset state: a start the group leaves fixed (g·s̄ = s̄
+    for a linear action on the state), from which a goal and its image g·goal are two exactly g-related tasks."""
+    u = env.unwrapped
+    symmetry = u.symmetry
+    state = u.get_state()
+    return u.set_state(np.mean([symmetry.act_state(g, state) for g in symmetry.group], axis=0))
+
+
+def goal_pair_skills(choose, task, space, pairs: int = 64, seed: int = 0) -> dict:
+    """The first skill π^h picks for `pairs` goal pairs (goal, g·goal) from one invariant start, and for as
+    many unrelated pairs (goal, goal′) as the reference; g is the group's generator (C2's mirror).
+
+    An equivariant π^h picks z(g·goal) = ρ_Z(g) z(goal) there: the invariant (trivial) coordinates equal, the
+    flip coordinates opposite. Measured per coordinate as |z(b) − ρ_Z(g) z(a)|, for each kind of pair (a, b):
+    for C2 that is |z_inv(b) − z_inv(a)| on the invariant coordinates and |z_flip(b) + z_flip(a)| on the flip ones.
+
+    :param choose: the high-level policy on a batch of task observations, obs -> (a, z); a run's deterministic act.
+    :param task: the downstream `Task`, whose environment declares the symmetry.
+    :param space: the skills' Fourier space (which coordinates are invariant, and ρ_Z).
+    :returns: {"z", "z_g", "z_other" (pairs, D), "predicted" (ρ_Z(g) z), "goals", "goals_g", "goals_other",
+        "invariant" (the mask), "g", "mirrored" and "unrelated": {"invariant", "equivariant"}: the mean error
+        over pairs and coordinates of that kind (None where the space has none)}.
+    """
+    env = make(task.name)
+    try:
+        u = env.unwrapped
+        symmetry = u.symmetry
+        g = symmetry.group.generators[0]
+        goals = []
+        for s in episode_seeds(40_000 + seed, 2 * pairs):  # the task's own goal distribution, all quadrants
+            env.reset(seed=int(s))
+            goals.append(task.current_goal(u))
+        goals, goals_other = np.asarray(goals[:pairs]), np.asarray(goals[pairs:])
+        env.reset(seed=int(episode_seeds(30_000 + seed, 1)[0]))
+        start = stack_obs([invariant_start(env)] * pairs)
+    finally:
+        env.close()
+    goals_g = symmetry.xy_rep.apply(g, goals)
+    z, z_g, z_other = (np.asarray(choose(task.with_goal(start, x))[1], np.float64) for x in (goals, goals_g, goals_other))
+    predicted = space.representation.apply(g, z)
+    invariant = space.invariant_mask()
+
+    def errors(b):
+        err = np.abs(b - predicted)
+        return {kind: float(err[:, mask].mean()) if mask.any() else None
+                for kind, mask in (("invariant", invariant), ("equivariant", ~invariant))}
+
+    return {"z": z, "z_g": z_g, "z_other": z_other, "predicted": predicted, "goals": goals, "goals_g": goals_g,
+            "goals_other": goals_other, "invariant": invariant, "g": g, "mirrored": errors(z_g),
+            "unrelated": errors(z_other)}
+
+
+def plot_goal_pair_skills(data: dict, space, path: Path, title: str) -> None:
+    """Two panels: the invariant coordinates of z(g·goal) against those of z(goal) (the diagonal: equal), and the
+    equivariant ones against each other (for a coordinate that g maps to ±itself, the line z(g·goal) = ±z(goal):
+    opposite for C2's flip; otherwise against ρ_Z(g) z(goal)); unrelated pairs in grey as the reference."""
+    from gisd.evaluation.plots import plt, save_figure
+
+    z, z_g, z_other, inv = data["z"], data["z_g"], data["z_other"], data["invariant"]
+    diagonal = np.diag(space.representation(data["g"]))
+    names = [r.name for r, sl in space.blocks for _ in range(sl.stop - sl.start)]
+    fig, axes = plt.subplots(1, 2, figsize=(9.5, 4.4), squeeze=False, gridspec_kw={"wspace": 0.3})
+    markers = "os^Dv<>p"
+    for ax, kind, mask in ((axes[0][0], "invariant", inv), (axes[0][1], "equivariant", ~inv)):
+        mine = np.flatnonzero(mask)
+        if not mine.size:
+            ax.text(0.5, 0.5, f"no {kind} coordinates", ha="center", va="center", transform=ax.transAxes)
+            ax.set_axis_off()
+            continue
+        for n, i in enumerate(mine):
+            sign = diagonal[i] if abs(abs(diagonal[i]) - 1) < 1e-12 else None
+            x = z[:, i] if sign is not None else data["predicted"][:, i]  # unrelated pairs share the first goal
+            ax.scatter(x, z_other[:, i], s=9, color="0.7", marker=markers[n % len(markers)], lw=0,
+                       label="unrelated goals" if n == 0 else None)
+            colour = INVARIANT_COLOUR if kind == "invariant" else EQUIVARIANT_COLOUR
+            ax.scatter(x, z_g[:, i], s=16, color=colour, marker=markers[n % len(markers)], edgecolor="k", lw=0.3,
+                       label=f"z{i} ({names[i]})" + ("" if sign is not None else ", x: ρ(g)·z"))
+        line = np.array([-1.05, 1.05])
+        slopes = sorted({float(diagonal[i]) for i in mine if abs(abs(diagonal[i]) - 1) < 1e-12} or {1.0})
+        for slope in slopes:
+            ax.plot(line, slope * line, "k--", lw=0.8)
+        err, ref = data["mirrored"][kind], data["unrelated"][kind]
+        ax.set_title(f"{kind} coordinates: mean |z(g·goal) − ρ(g)z(goal)| = {err:.2g}\n(unrelated goal pairs: {ref:.2g})",
+                     fontsize=8)
+        ax.set_xlabel("z(goal)")
+        ax.set_ylabel("z(g·goal)")
+        ax.set_xlim(-1.05, 1.05)
+        ax.set_ylim(-1.05, 1.05)
+        ax.set_aspect("equal")
+        ax.legend(fontsize=7, loc="upper left" if kind == "invariant" else "upper right", frameon=False)
+    fig.suptitle(title, fontsize=9, y=1.02 + 0.03 * title.count("\n"))
+    save_figure(fig, path)
+
+
+def goal_pair_summary(data: dict) -> dict:
+    """The measurement's numbers, for a JSON file: the mean errors and what they were measured on."""
+    return {"pairs": int(len(data["z"])), "g": str(data["g"]), "mirrored": data["mirrored"], "unrelated": data["unrelated"]}
+
+
+def goal_pair_figure(run: Downstream, pairs: int = 64, seed: int = 0) -> tuple[Path, dict]:
+    """`goal_pair_skills` of a downstream run's deterministic π^h: fourier_pairs.png and fourier_pairs.json in
+    its folder; returns the figure's path and the summary."""
+    space = run.skills.space
+    if space is None:
+        raise UserError(f"the Fourier-skill figure needs GISD skills; {run.skills.path} is a {run.skills.config.algo} run")
+    if run.envs.symmetry is None or run.envs.symmetry.xy_rep is None:
+        raise UserError(f"task {run.task.name} declares no action of its group on goal positions")
+    data = goal_pair_skills(lambda o: run.agent.act(o, deterministic=True), run.task, space, pairs=pairs, seed=seed)
+    summary = goal_pair_summary(data)
+    path = run.out / "fourier_pairs.png"
+    move = "mirror" if data["g"].flip else f"{360 * data['g'].rotation // space.group.n}° turn"
+    title = (f"{run.task.name}: the first skill $\\pi^h$ picks for {summary['pairs']} goal pairs (goal, g·goal) from one "
+             f"{space.group.name}-invariant start, g the {move} ({space.spec()} skills)")
+    plot_goal_pair_skills(data, space, path, title)
+    ckpt.atomic_write_text(run.out / "fourier_pairs.json", json.dumps(summary, indent=2) + "\n")
+    return path, summary
+
+
+# ---------------------------------------------------------------------------------------- returns and references
+REFERENCE_STYLE = {"random_skill": ("tab:green", "random skill every K steps"), "stand_still": ("tab:red", "standing still")}
+
+
+def plot_downstream_returns(rows: list[dict], transfer: dict, path: Path, title: str) -> None:
+    """Left: the deterministic policy's evaluation return over training, with the references' returns on the
+    training goals as horizontal lines. Right: the final return per quadrant (± s.e.) with the references
+    on the same episodes as ticks, the trained quadrant's orbit hatched, p-values against the trained quadrant."""
+    from gisd.evaluation.plots import plt, save_figure
+
+    fig, (curve, bars) = plt.subplots(1, 2, figsize=(10, 3.8), gridspec_kw={"width_ratios": [1.3, 1]})
+    steps = [float(r["env_steps"]) for r in rows if r.get("eval_return") not in (None, "")]
+    evals = [float(r["eval_return"]) for r in rows if r.get("eval_return") not in (None, "")]
+    curve.plot([float(r["env_steps"]) for r in rows], [float(r["return"]) for r in rows], color="0.6", lw=0.8,
+               label="training episodes")
+    curve.plot(steps, evals, "o-", color="k", ms=3, label="deterministic $\\pi^h$")
+    trained = transfer["quadrants"][transfer["trained_on"]]
+    for name, (colour, label) in REFERENCE_STYLE.items():
+        ref = trained[name]
+        curve.axhline(ref["return"], color=colour, ls="--", lw=1, label=f"{label}: {ref['return']:.1f}")
+        curve.axhspan(ref["return"] - ref["stderr"], ref["return"] + ref["stderr"], color=colour, alpha=0.12, lw=0)
+    curve.set_xlabel("env steps")
+    curve.set_ylabel("return")
+    curve.set_title(f"goals: {transfer['trained_on']} (references over {transfer['episodes']} episodes)", fontsize=8)
+    curve.legend(fontsize=7, frameon=False)
+
+    labels = list(transfer["quadrants"])
+    orbit = {str(q) for q in transfer.get("orbit_of_trained_quadrant", [])}
+    x = np.arange(len(labels))
+    for i, q in enumerate(labels):
+        v = transfer["quadrants"][q]
+        bars.bar(i, v["return"], 0.6, yerr=v["stderr"], color="0.8" if q != transfer["trained_on"] else "0.5",
+                 edgecolor="k", lw=0.5, hatch="//" if q in orbit and q != transfer["trained_on"] else None, capsize=3)
+        for name, (colour, _) in REFERENCE_STYLE.items():
+            bars.plot([i - 0.3, i + 0.3], [v[name]["return"]] * 2, color=colour, lw=2)
+        p = v.get("p_vs_trained")
+        if p is not None:
+            bars.annotate(f"p={p:.2g}", (i, v["return"] + v["stderr"]), textcoords="offset points", xytext=(0, 3),
+                          ha="center", fontsize=7)
+    bars.set_xticks(x, [f"quadrant {q}" if q != "all" else "all goals" for q in labels], fontsize=7)
+    bars.set_ylabel("return")
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    bars.legend(handles=[Patch(facecolor="0.8", edgecolor="k", lw=0.5, label="$\\pi^h$ (± s.e.)"),
+                         *(Line2D([], [], color=c, lw=2, label=label) for c, label in REFERENCE_STYLE.values())],
+                fontsize=7, frameon=False, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3)
+    test = transfer.get("orbit_test")
+    note = ""
+    if test and test.get("p_value") is not None:
+        note = f"\norbit images {test['images']} against quadrant {test['trained']}: permutation p = {test['p_value']:.2g}"
+    bars.set_title(f"final returns, trained on {transfer['trained_on']} (hatched: its orbit){note}", fontsize=8)
+    fig.suptitle(title, fontsize=9, y=1.02 + 0.03 * title.count("\n"))
+    save_figure(fig, path)
+
+
+def returns_figure(run: Downstream, transfer: dict) -> Path:
+    """returns.png in a downstream run's folder, from its metrics.csv and the final evaluation `transfer`."""
+    path = run.out / "returns.png"
+    title = (f"{run.task.name} over {run.skills.config.algo} skills: {'equivariant' if run.equivariant else 'plain'} "
+             f"high-level SAC, K = {run.cfg.k}")
+    plot_downstream_returns(run.metrics.read(), transfer, path, title)
     return path

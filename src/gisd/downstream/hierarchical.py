@@ -15,7 +15,9 @@ GISD skills, whose z transforms by the Fourier space's representation ρ_Z, the 
 Equivariant SAC: actor equivariant from the task observation's representation to ρ_Z, twin critics
 invariant. Normalising a to unit length commutes with the orthogonal ρ_Z(g), so the skill it picks is
 equivariant too. A policy trained on goals in one quadrant acts on the turned quadrant by z → g·z, with
-no data from there (`evaluate_transfer`). METRA's skills carry no representation: plain SAC.
+no data from there (`evaluate_transfer`, with a permutation test of the returns on the trained quadrant's
+images against its own). METRA's skills carry no representation: plain SAC. The final evaluation sets every
+return beside two references on the same episodes: a random unit skill every K steps, and standing still.
 
 One epoch collects `num_envs` task episodes side by side (one batched high-level call every K steps, one
 batched skill-policy call every step), then takes `grad_steps` SAC updates (METRA: 8 episodes, 50 updates).
@@ -58,9 +60,12 @@ from gisd.envs import make, symmetry_of
 from gisd.envs.ant import OBS_DIM as ANT_OBS_DIM
 from gisd.envs.symmetry import Symmetry
 from gisd.errors import UserError
+from gisd.evaluation.statistics import permutation_p_value
 from gisd.groups import FourierSpace, Representation, direct_sum
 from gisd.nn import FlipEquivariantCNN, PixelEncoder, tanh_gaussian_sample
 from gisd.training import checkpoint as ckpt
+from gisd.runs.lock import hold
+from gisd.training import provenance
 from gisd.training.config import Config
 from gisd.training.trainer import (
     MetricsLog,
@@ -167,7 +172,21 @@ class QuadrupedGoalTask(Task):
         return {**obs, "goal": np.asarray(goal, dtype=np.float64).copy()}
 
 
-TASKS: dict[str, Task] = {t.name: t for t in (AntMultiGoalTask(), QuadrupedGoalTask())}
+class QuadrupedStateGoalTask(QuadrupedGoalTask):
+    """QuadrupedGoal on state observations: the skill policy sees qpos ⊕ qvel, the high level also the goal."""
+
+    name, skill_env = "quadruped-state-goal", "quadruped-state"
+
+    def skill_obs(self, obs):
+        return obs[..., :-2]  # the goal's (x, y) comes last
+
+    def with_goal(self, obs, goal):
+        out = np.array(obs, copy=True)
+        out[..., -2:] = goal
+        return out
+
+
+TASKS: dict[str, Task] = {t.name: t for t in (AntMultiGoalTask(), QuadrupedGoalTask(), QuadrupedStateGoalTask())}
 
 
 def task_named(name: str) -> Task:
@@ -581,7 +600,8 @@ class DownstreamConfig:
     run: str = ""
     """The skill run folder whose (frozen) skill policy the high level commands."""
     task: str = "ant-multigoal"
-    """`ant-multigoal` (needs an `ant` skill run) or `quadruped-goal` (needs a `quadruped` one)."""
+    """`ant-multigoal` (needs an `ant` skill run), `quadruped-goal` (a `quadruped` one) or `quadruped-state-goal`
+    (a `quadruped-state` one)."""
     steps: int = 100_000
     """Total low-level environment steps of training."""
     k: int = 25
@@ -615,8 +635,9 @@ class DownstreamConfig:
     eval_every: int = 10
     """Evaluate the deterministic high-level policy every this many epochs."""
     eval_episodes: int = 16
-    transfer_episodes: int = 16
-    """Episodes per quadrant in the final transfer evaluation (transfer.json)."""
+    transfer_episodes: int = 64
+    """Episodes per quadrant in the final evaluation (transfer.json), the same ones for the policy and for each of
+    its references (random skills, standing still)."""
     torch_threads: int = 1
     """CPU threads for torch: small networks gain little from more, and cores shared with other runs lose a lot."""
     checkpoint_every: int = 10
@@ -688,14 +709,58 @@ def quadrant_label(q: int) -> str:
 
 
 # ---------------------------------------------------------------------------------------- evaluation
-def evaluate(policy: HighLevelSAC, skills: SkillRun, envs: TaskEnvs, *, k: int, episodes: int, seed: int) -> np.ndarray:
-    """Returns of `episodes` episodes of the deterministic high-level policy on the envs' current goals."""
+REFERENCES = ("random_skill", "stand_still")
+"""What the high-level policy's returns are compared with, on the same episodes. `random_skill`: a unit skill
+drawn uniformly on the sphere every K steps, run by the skill policy (skills without a high level to choose
+them). `stand_still`: the zero high-level action; a unit skill has no zero (z = 0 lies off the sphere the
+skills were trained on), so the skill policy is not run and the robot gets zero actions throughout."""
+
+
+class StandStill:
+    """The skill policy's stand-in for the `stand_still` reference: zero actions, whatever the skill."""
+
+    def __init__(self, skill_dim: int, action_dim: int):
+        self.skill_dim, self.action_dim = skill_dim, action_dim
+
+    def act(self, obs, z: np.ndarray) -> np.ndarray:
+        return np.zeros((len(z), self.action_dim), np.float32)
+
+
+def evaluate(policy: HighLevelSAC, skills: SkillRun, envs: TaskEnvs, *, k: int, episodes: int, seed: int,
+             reference: str | None = None) -> np.ndarray:
+    """Returns of `episodes` episodes on the envs' current goals: of the deterministic high-level policy, or of
+    one of the REFERENCES in its place. The episodes (start states and goals) are fixed by `seed`, so the
+    policy and its references are evaluated on the same ones."""
+    if reference not in (None, *REFERENCES):
+        raise ValueError(f"unknown reference {reference!r}; valid: {', '.join(REFERENCES)}")
+    n, D = envs.num_envs, skills.skill_dim
+    low = StandStill(D, int(np.prod(envs.action_space.shape))) if reference == "stand_still" else skills
+    rng = np.random.default_rng(seed)
+
+    def choose(obs):
+        if reference is None:
+            return policy.act(obs, deterministic=True)
+        # a standard normal a makes a / ‖a‖ uniform on the unit sphere; stand-still's a = 0 gives z = 0
+        a = rng.standard_normal((n, D)).astype(np.float32) if reference == "random_skill" else np.zeros((n, D), np.float32)
+        return a, unit_skill(torch.from_numpy(a)).numpy()
+
     returns = []
-    for b in range(math.ceil(episodes / envs.num_envs)):
-        obs = envs.reset(episode_seeds(seed + 7919 * b, envs.num_envs))
-        ep = rollout(envs, skills, lambda o: policy.act(o, deterministic=True), k, obs)
-        returns.extend(ep.returns.tolist())
+    for b in range(math.ceil(episodes / n)):
+        obs = envs.reset(episode_seeds(seed + 7919 * b, n))
+        returns.extend(rollout(envs, low, choose, k, obs).returns.tolist())
     return np.asarray(returns[:episodes])
+
+
+def return_summary(r: np.ndarray) -> dict:
+    """{"return": mean, "stderr": standard error of the mean} of episode returns."""
+    return {"return": float(r.mean()), "stderr": float(r.std(ddof=1) / np.sqrt(len(r))) if len(r) > 1 else 0.0}
+
+
+def returns_p_value(a: np.ndarray, b: np.ndarray, seed: int = 0) -> float | None:
+    """Two-sided permutation p-value of the difference of mean returns (None with fewer than 2 episodes each)."""
+    if min(len(a), len(b)) < 2:
+        return None
+    return permutation_p_value(a, b, seed=seed)
 
 
 def quadrant_orbit(symmetry: Symmetry | None, quadrant: int) -> list[int]:
@@ -706,28 +771,52 @@ def quadrant_orbit(symmetry: Symmetry | None, quadrant: int) -> list[int]:
     return sorted({quadrant_of(symmetry.xy_rep.apply(g, signs)) for g in symmetry.group})
 
 
-def evaluate_transfer(policy: HighLevelSAC, skills: SkillRun, envs: TaskEnvs, *, k: int, episodes: int = 16, seed: int = 0,
+def orbit_test(returns: dict[str, np.ndarray], trained_quadrant: int, orbit: list[int]) -> dict:
+    """Do the returns on the trained quadrant's images g·q differ from those on q? A permutation test of the
+    pooled image quadrants' returns against the trained quadrant's (same seeds, so the episodes differ only
+    by the group action on their goals; the test treats them as independent samples, which is conservative).
+    Under Theorem 2 an equivariant π^h has the same return distribution on every quadrant of the orbit."""
+    trained = returns[quadrant_label(trained_quadrant)]
+    images = [q for q in orbit if q != trained_quadrant]
+    pooled = np.concatenate([returns[quadrant_label(q)] for q in images]) if images else np.zeros(0)
+    return {"trained": trained_quadrant, "images": images, "return_trained": float(trained.mean()),
+            "return_images": float(pooled.mean()) if images else None, "p_value": returns_p_value(pooled, trained)}
+
+
+def evaluate_transfer(policy: HighLevelSAC, skills: SkillRun, envs: TaskEnvs, *, k: int, episodes: int = 64, seed: int = 0,
                       trained_quadrant: int = 0, equivariant: bool = False) -> dict:
-    """Per-quadrant returns of the deterministic high-level policy, and on unrestricted goals.
+    """Per-quadrant returns of the deterministic high-level policy, and on unrestricted goals, each beside the
+    REFERENCES' returns on the same episodes and the permutation p-value of the policy against random skills.
 
     For an equivariant π^h, acting on quadrant g·q is acting on quadrant q with the skill turned,
     π^h(g·s) = g·π^h(s): its returns on the orbit of the training quadrant measure how far the
-    semi-MDP really is invariant (Theorem 2; PE-SAC skills and contacts break it a little). A plain
-    policy has no such map, and the quadrants it never saw test plain generalisation.
+    semi-MDP really is invariant (Theorem 2; PE-SAC skills and contacts break it a little); `orbit_test`
+    asks whether they differ from the trained quadrant's, and every other quadrant carries its own
+    p-value against the trained one. A plain policy has no such map, and the quadrants it never saw test
+    plain generalisation.
     """
     saved = envs.quadrant
     out = {"method": skills.config.algo, "high_level": "equivariant" if equivariant else "plain", "k": k,
-           "trained_on": quadrant_label(trained_quadrant), "episodes": episodes, "quadrants": {}}
-    if trained_quadrant:
-        out["orbit_of_trained_quadrant"] = quadrant_orbit(envs.symmetry, trained_quadrant)
+           "trained_on": quadrant_label(trained_quadrant), "episodes": episodes, "references": list(REFERENCES),
+           "quadrants": {}}
+    returns = {}
     try:
         for q in (0, 1, 2, 3, 4):
             envs.quadrant = q or None
-            r = evaluate(policy, skills, envs, k=k, episodes=episodes, seed=seed)
-            out["quadrants"][quadrant_label(q)] = {"return": float(r.mean()),
-                                                   "stderr": float(r.std(ddof=1) / np.sqrt(len(r))) if len(r) > 1 else 0.0}
+            label = quadrant_label(q)
+            r = returns[label] = evaluate(policy, skills, envs, k=k, episodes=episodes, seed=seed)
+            refs = {name: evaluate(policy, skills, envs, k=k, episodes=episodes, seed=seed, reference=name)
+                    for name in REFERENCES}
+            out["quadrants"][label] = {**return_summary(r), **{name: return_summary(v) for name, v in refs.items()},
+                                       "p_vs_random_skill": returns_p_value(r, refs["random_skill"])}
     finally:
         envs.quadrant = saved
+    if trained_quadrant:
+        orbit = out["orbit_of_trained_quadrant"] = quadrant_orbit(envs.symmetry, trained_quadrant)
+        for q in (1, 2, 3, 4):
+            if q != trained_quadrant:
+                out["quadrants"][str(q)]["p_vs_trained"] = returns_p_value(returns[str(q)], returns[str(trained_quadrant)])
+        out["orbit_test"] = orbit_test(returns, trained_quadrant, orbit)
     return out
 
 
@@ -805,8 +894,13 @@ class Downstream:
         self.epoch, self.env_steps, self.wall_time = 0, 0, 0.0
         self.resumed_from: Path | None = None
         self.stopped_by: str | None = None
-        if self.resume:
-            self._restore()
+        self._lock = hold(self.out, "downstream") if self.out is not None else None  # before the first write
+        try:
+            if self.resume:
+                self._restore()
+        except BaseException:
+            self._lock.release(abandon=True)
+            raise
 
     # ---------------------------------------------------------------- folder
     def _check_resumable(self) -> bool:
@@ -841,10 +935,12 @@ class Downstream:
         ckpt.atomic_write_text(self.out / "config.json", json.dumps(self.cfg.to_dict(), indent=2) + "\n")
         if not self.resume:
             self.metrics.start()
+            provenance.record(self.out, threads=self.cfg.torch_threads)
 
     def _restore(self) -> None:
         self.resumed_from = restore_newest(self.out, self._apply)
         self.metrics.truncate_after(self.epoch)
+        provenance.record(self.out, resumed_at=self.env_steps, threads=self.cfg.torch_threads)
 
     def _apply(self, state: dict, path: Path) -> None:
         try:
@@ -964,6 +1060,8 @@ class Downstream:
 
     def close(self) -> None:
         self.envs.close()
+        if self._lock is not None:
+            self._lock.release()
 
 
 def load_downstream(folder, device: str | None = None) -> Downstream:

@@ -16,7 +16,9 @@ ENVS: dict[str, tuple[str, str, int]] = {
     "quadruped": ("gisd/Quadruped-v0", "gisd.envs.quadruped:QuadrupedEnv", 200),
     "quadruped-state": ("gisd/QuadrupedState-v0", "gisd.envs.quadruped:QuadrupedStateEnv", 200),
     "quadruped-goal": ("gisd/QuadrupedGoal-v0", "gisd.envs.quadruped:QuadrupedGoalEnv", 200),
+    "quadruped-state-goal": ("gisd/QuadrupedStateGoal-v0", "gisd.envs.quadruped:QuadrupedStateGoalEnv", 200),
     "arena": ("gisd/PlanarArena-v0", "gisd.envs.arena:PlanarArenaEnv", 100),
+    "maze": ("gisd/BranchingMaze-v0", "gisd.envs.maze:BranchingMazeEnv", 200),
 }
 
 for _id, _entry, _steps in ENVS.values():

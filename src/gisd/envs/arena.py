@@ -54,7 +54,8 @@ def _quarter_turn(box: tuple[float, float, float, float]) -> tuple[float, float,
     return (-y1, -y0, x0, x1)
 
 
-def _orbit(box: tuple[float, float, float, float]) -> list[tuple[float, float, float, float]]:
+def box_orbit(box: tuple[float, float, float, float]) -> list[tuple[float, float, float, float]]:
+    """The box and its three quarter turns."""
     out = [box]
     for _ in range(3):
         out.append(_quarter_turn(out[-1]))
@@ -72,31 +73,35 @@ def _wall_boxes() -> np.ndarray:
         (-lo, RING, HUB, RING),
         (HALF_WIDTH, HALF_WIDTH + 10.0, -HALF_WIDTH - 10.0, HALF_WIDTH + 10.0),
     ]
-    return np.array([b for box in quarter for b in _orbit(box)], dtype=np.float64)
+    return np.array([b for box in quarter for b in box_orbit(box)], dtype=np.float64)
 
 
 WALLS = _wall_boxes()
 """Wall boxes, one per row as (x0, x1, y0, y1); the set is closed under quarter turns."""
-_LO = WALLS[:, [0, 2]]  # (W, 2): the low corner of each box
-_HI = WALLS[:, [1, 3]]  # (W, 2): the high corner
 
 
-def free_cells() -> np.ndarray:
-    """The reachable 1×1 cells, as integer (floor(x), floor(y)) rows, in row-major order."""
-    k = np.arange(-int(HALF_WIDTH), int(HALF_WIDTH))
+def _corners(walls: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The low (x0, y0) and high (x1, y1) corners of wall boxes (W, 4), as (W, 2) views."""
+    return walls[:, 0::2], walls[:, 1::2]
+
+
+def free_cells(walls: np.ndarray = WALLS, half_width: float = HALF_WIDTH) -> np.ndarray:
+    """The 1×1 cells of [-half_width, half_width]² outside the walls, as integer (floor(x), floor(y)) rows, in row-major order."""
+    k = np.arange(-int(half_width), int(half_width))
     cx, cy = np.meshgrid(k, k, indexing="ij")
-    centres = np.stack([cx.ravel(), cy.ravel()], axis=1) + 0.5
-    return np.stack([cx.ravel(), cy.ravel()], axis=1)[~inside_wall(centres)]
+    cells = np.stack([cx.ravel(), cy.ravel()], axis=1)
+    return cells[~inside_wall(cells + 0.5, walls)]
 
 
-def inside_wall(xy: np.ndarray) -> np.ndarray:
+def inside_wall(xy: np.ndarray, walls: np.ndarray = WALLS) -> np.ndarray:
     """Whether each point (..., 2) lies in the interior of a wall (touching a wall is allowed)."""
+    lo, hi = _corners(walls)
     p = np.asarray(xy, dtype=np.float64)[..., None, :]
-    return np.any(np.all((_LO < p) & (p < _HI), axis=-1), axis=-1)
+    return np.any(np.all((lo < p) & (p < hi), axis=-1), axis=-1)
 
 
-def _first_contact(p: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Where the segments p → p + d (N, 2) first enter a wall's interior.
+def _first_contact(p: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the segments p → p + d (N, 2) first enter the interior of a wall with corners lo, hi (W, 2).
 
     Returns the fraction t ∈ [0, 1] of the segment travelled before contact (1 without contact), the
     axes blocked there (N, 2) and the coordinates of the wall faces met (N, 2; meaningful where blocked).
@@ -104,11 +109,11 @@ def _first_contact(p: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray
     P, D = p[:, None, :], d[:, None, :]
     moving = D != 0
     toward = D > 0
-    near_face = np.where(toward, _LO, _HI)
+    near_face = np.where(toward, lo, hi)
     with np.errstate(divide="ignore", invalid="ignore"):
         t_near = (near_face - P) / D
-        t_far = (np.where(toward, _HI, _LO) - P) / D
-    in_slab = (_LO < P) & (P < _HI)
+        t_far = (np.where(toward, hi, lo) - P) / D
+    in_slab = (lo < P) & (P < hi)
     t_near = np.where(moving, t_near, np.where(in_slab, -np.inf, np.inf))
     t_far = np.where(moving, t_far, np.where(in_slab, np.inf, -np.inf))
     enter, leave = t_near.max(axis=-1), t_far.min(axis=-1)  # (N, W): the open interval inside each box
@@ -124,14 +129,14 @@ def _first_contact(p: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return t, blocked, face
 
 
-def _push_out(p: np.ndarray) -> np.ndarray:
+def _push_out(p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Move points that rounding left a few ulps inside a wall onto its nearest face (ties: both axes)."""
-    inside = np.all((_LO < p[:, None, :]) & (p[:, None, :] < _HI), axis=-1)  # (N, W)
+    inside = np.all((lo < p[:, None, :]) & (p[:, None, :] < hi), axis=-1)  # (N, W)
     if not inside.any():
         return p
-    to_lo, to_hi = p[:, None, :] - _LO, _HI - p[:, None, :]
+    to_lo, to_hi = p[:, None, :] - lo, hi - p[:, None, :]
     depth = np.minimum(to_lo, to_hi)
-    face = np.where(to_lo < to_hi, _LO, np.where(to_hi < to_lo, _HI, p[:, None, :]))
+    face = np.where(to_lo < to_hi, lo, np.where(to_hi < to_lo, hi, p[:, None, :]))
     shallow = inside[..., None] & (depth == depth.min(axis=-1, keepdims=True))
     out = p.copy()
     rows, boxes, axes = np.nonzero(shallow)
@@ -139,24 +144,30 @@ def _push_out(p: np.ndarray) -> np.ndarray:
     return out
 
 
-def arena_move(xy: np.ndarray, action: np.ndarray) -> np.ndarray:
-    """One step of N point masses (N, 2) under actions (N, 2): the velocity clipped to [-1, 1]², walls slid along.
+def point_mass_move(xy: np.ndarray, action: np.ndarray, walls: np.ndarray) -> np.ndarray:
+    """One step of N point masses (N, 2) among wall boxes (W, 4): the velocity clipped to [-1, 1]², walls slid along.
 
     Raises ValueError on NaN or infinite actions.
     """
     action = np.asarray(action, dtype=np.float64)
     if action.shape != np.shape(xy):
-        raise ValueError(f"arena actions must have shape {np.shape(xy)}, got {action.shape}")
+        raise ValueError(f"point-mass actions must have shape {np.shape(xy)}, got {action.shape}")
     if not np.all(np.isfinite(action)):
-        raise ValueError(f"arena action contains NaN or infinite values: {action.tolist()}")
+        raise ValueError(f"point-mass action contains NaN or infinite values: {action.tolist()}")
+    lo, hi = _corners(walls)
     p = np.array(xy, dtype=np.float64)
     d = np.clip(action, -1.0, 1.0) * MAX_SPEED
     # Each contact blocks one axis for the rest of the step, so two sweeps finish every step.
     for _ in range(2):
-        t, blocked, face = _first_contact(p, d)
+        t, blocked, face = _first_contact(p, d, lo, hi)
         p = np.where(blocked, face, p + t[:, None] * d)
         d = np.where(blocked, 0.0, d * (1.0 - t)[:, None])
-    return _push_out(p)
+    return _push_out(p, lo, hi)
+
+
+def arena_move(xy: np.ndarray, action: np.ndarray) -> np.ndarray:
+    """One step of N point masses (N, 2) in the arena under actions (N, 2); see `point_mass_move`."""
+    return point_mass_move(xy, action, WALLS)
 
 
 def initial_positions(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -172,14 +183,14 @@ def arena_symmetry() -> Symmetry:
     return Symmetry(C4, action_rep=rot, state_rep=rot, obs_rep=rot, skill_irreps="rot1", xy_rep=rot)
 
 
-def cell_coverage(xy: np.ndarray) -> int:
+def cell_coverage(xy: np.ndarray, walls: np.ndarray = WALLS) -> int:
     """The number of distinct free 1×1 cells (floor(x), floor(y)) among positions (..., 2).
 
     A point resting on a wall face whose wall lies on its positive side floors into the wall's cell;
     such cells are not free and are not counted.
     """
     cells = np.unique(np.floor(np.asarray(xy).reshape(-1, 2)).astype(np.int64), axis=0)
-    return int(np.count_nonzero(~inside_wall(cells + 0.5)))
+    return int(np.count_nonzero(~inside_wall(cells + 0.5, walls)))
 
 
 def random_policy_coverage(num_trajectories: int = 48, steps: int = EPISODE_STEPS, seed: int = 0) -> int:
@@ -200,16 +211,20 @@ class PlanarArenaEnv(gym.Env):
     """The arena as a Gymnasium environment: observation and info["xy"] are the position (x, y).
 
     The reward is 0 (skill discovery brings its own); the horizon comes from the registration
-    (`EPISODE_STEPS`), and the environment itself never terminates.
+    (`EPISODE_STEPS`), and the environment itself never terminates. Another layout of walls is a subclass
+    that sets `half_width`, `coverage_region` and `walls` (`gisd.envs.maze`).
     """
 
     metadata = {"render_modes": []}
+    half_width = HALF_WIDTH
+    """The outer wall is at |x| = |y| = half_width."""
     coverage_region = (-HALF_WIDTH, HALF_WIDTH, -HALF_WIDTH, HALF_WIDTH)
-    walls = WALLS  # (xmin, xmax, ymin, ymax) boxes, for drawing
     """The square inside the outer wall (1,600 cells, of which 832 are free)."""
+    walls = WALLS
+    """(xmin, xmax, ymin, ymax) boxes: what the point collides with, and what plots draw."""
 
     def __init__(self):
-        self.observation_space = gym.spaces.Box(-HALF_WIDTH, HALF_WIDTH, shape=(2,), dtype=np.float64)
+        self.observation_space = gym.spaces.Box(-self.half_width, self.half_width, shape=(2,), dtype=np.float64)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.symmetry = arena_symmetry()
         self._xy = np.zeros(2)
@@ -222,25 +237,26 @@ class PlanarArenaEnv(gym.Env):
     def step(self, action):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (2,):
-            raise ValueError(f"arena action must have shape (2,), got {action.shape}")
-        self._xy = arena_move(self._xy[None], action[None])[0]
+            raise ValueError(f"point-mass action must have shape (2,), got {action.shape}")
+        self._xy = point_mass_move(self._xy[None], action[None], self.walls)[0]
         return self._xy.copy(), 0.0, False, False, {"xy": self._xy.copy()}
 
     def get_state(self) -> np.ndarray:
         return self._xy.copy()
 
     def set_state(self, state: np.ndarray) -> np.ndarray:
-        self._xy = check_arena_state(state, (2,))
+        self._xy = check_point_state(state, (2,), self.walls, self.half_width)
         return self._xy.copy()
 
 
-def check_arena_state(state: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
-    """The state as a float64 array, after checking its shape and that every point is inside the arena, not in a wall."""
+def check_point_state(state: np.ndarray, shape: tuple[int, ...], walls: np.ndarray = WALLS,
+                      half_width: float = HALF_WIDTH) -> np.ndarray:
+    """The state as a float64 array, after checking its shape and that every point is inside the outer wall, not in a wall."""
     xy = np.array(state, dtype=np.float64)
     if xy.shape != shape:
-        raise ValueError(f"arena state must have shape {shape}, got {xy.shape}")
-    if not np.all(np.isfinite(xy)) or np.any(np.abs(xy) > HALF_WIDTH):
-        raise ValueError(f"arena state must be finite and inside [-{HALF_WIDTH}, {HALF_WIDTH}]², got {xy.tolist()}")
-    if np.any(inside_wall(xy)):
-        raise ValueError(f"arena state lies inside a wall: {xy.tolist()}")
+        raise ValueError(f"point-mass state must have shape {shape}, got {xy.shape}")
+    if not np.all(np.isfinite(xy)) or np.any(np.abs(xy) > half_width):
+        raise ValueError(f"point-mass state must be finite and inside [-{half_width:g}, {half_width:g}]², got {xy.tolist()}")
+    if np.any(inside_wall(xy, walls)):
+        raise ValueError(f"point-mass state lies inside a wall: {xy.tolist()}")
     return xy

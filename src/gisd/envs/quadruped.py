@@ -38,7 +38,8 @@ from the model (`sagittal_mirror`) rather than written down, and checked there:
 Observations: `QuadrupedEnv` returns the last 3 rendered 64×64 RGB frames, channel-first as (9, 64, 64)
 uint8 (oldest frame first); s acts on them by flipping the width (last) axis. `QuadrupedStateEnv` has the
 same dynamics and returns qpos ⊕ qvel (45 numbers), on which s is a signed permutation.
-`QuadrupedGoalEnv` adds a goal: {"pixels": (9, 64, 64), "goal": (x, y)}, reward 1 per step within 1.5 of it.
+`QuadrupedGoalEnv` adds a goal: {"pixels": (9, 64, 64), "goal": (x, y)}, reward 1 per step within 1.5 of it;
+`QuadrupedStateGoalEnv` is the same task on the state observation, qpos ⊕ qvel ⊕ goal (47 numbers).
 
 Rendering is headless: if MUJOCO_GL is unset when this module is imported, it is set to "egl" on a
 machine with an NVIDIA GPU, else to "osmesa" (software) when libOSMesa is installed, else to "egl" (Mesa's
@@ -538,36 +539,23 @@ class QuadrupedEnv(_QuadrupedBase):
         return self._pixels(fill=True)
 
 
-class QuadrupedGoalEnv(QuadrupedEnv):
-    """QuadrupedGoal: reach one goal drawn uniformly in [-7.5, 7.5]²; reward 1 for every step within 1.5 of it.
-
-    Observation {"pixels": (9, 64, 64) uint8, "goal": (x, y) float64}; the state appends the goal to
-    qpos ⊕ qvel ⊕ act, and s maps the goal to (x, -y), which leaves the goal distribution invariant.
-    """
+class _GoalTask:
+    """QuadrupedGoal's task on either observation: one goal drawn uniformly in [-7.5, 7.5]² at reset, reward 1
+    for every step that ends within 1.5 of it. The state appends the goal to qpos ⊕ qvel ⊕ act, and s maps the
+    goal to (x, -y) like the torso's (x, y), which leaves the goal distribution and the reward invariant."""
 
     def __init__(self, floor: str = "radial", render_mode: str | None = None):
-        self.goal = np.zeros(2)
+        self.goal = np.zeros(2)  # before the base class validates the symmetry against get_state()
         super().__init__(floor, render_mode)
 
-    def _observation_space(self) -> gym.Space:
-        goal = gym.spaces.Box(-GOAL_RANGE, GOAL_RANGE, shape=(2,), dtype=np.float64)
-        return gym.spaces.Dict({"pixels": self._pixel_space, "goal": goal})
-
-    def _default_symmetry(self) -> Symmetry:
-        action, _ = self._representations()
+    def _goal_state_symmetry(self) -> tuple[Representation, dict[str, list[int]]]:
+        """s on the state qpos ⊕ qvel ⊕ act ⊕ goal, and the state's named parts."""
         m = self.mirror
         state = signed_permutation_representation(
             C2, [_concat(m["qpos"], m["qvel"], m["act"], ([0, 1], [1, -1]))], name="quadruped_goal_state"
         )
-        groups = quadruped_state_groups(self.model) | {"goal": [self._physics_size(), self._physics_size() + 1]}
-        return Symmetry(
-            C2, action_rep=action, state_rep=state, obs_transform=self._act_on_obs, skill_irreps=SKILL_IRREPS,
-            xy_rep=xy_representation(), state_groups=groups, obs_tol=PIXEL_TOL, obs_mean_tol=PIXEL_MEAN_TOL,
-        )
-
-    @staticmethod
-    def _act_on_obs(g: GroupElement, obs: dict) -> dict:
-        return {"pixels": flip_pixels(g, obs["pixels"]), "goal": xy_representation().apply(g, obs["goal"])}
+        n = self._physics_size()
+        return state, quadruped_state_groups(self.model) | {"goal": [n, n + 1]}
 
     def _task_reset(self) -> None:
         self.goal = self.np_random.uniform(-GOAL_RANGE, GOAL_RANGE, 2)
@@ -578,12 +566,6 @@ class QuadrupedGoalEnv(QuadrupedEnv):
     def _info(self) -> dict:
         xy = self.xy
         return {"xy": xy, "goal": self.goal.copy(), "distance": float(np.linalg.norm(xy - self.goal))}
-
-    def _observation(self):
-        return {"pixels": super()._observation(), "goal": self.goal.copy()}
-
-    def _reset_observation(self):
-        return {"pixels": super()._reset_observation(), "goal": self.goal.copy()}
 
     def get_state(self) -> np.ndarray:
         """qpos ⊕ qvel ⊕ act ⊕ goal (x, y)."""
@@ -596,3 +578,60 @@ class QuadrupedGoalEnv(QuadrupedEnv):
             raise ValueError(f"a QuadrupedGoal state is a vector of size {n + 2} (physics {n} + goal 2), got shape {state.shape}")
         self.goal = state[n:].copy()
         return super().set_state(state[:n])
+
+
+class QuadrupedGoalEnv(_GoalTask, QuadrupedEnv):
+    """QuadrupedGoal: reach one goal drawn uniformly in [-7.5, 7.5]²; reward 1 for every step within 1.5 of it.
+
+    Observation {"pixels": (9, 64, 64) uint8, "goal": (x, y) float64}; s flips the pixels and maps the goal
+    to (x, -y).
+    """
+
+    def _observation_space(self) -> gym.Space:
+        goal = gym.spaces.Box(-GOAL_RANGE, GOAL_RANGE, shape=(2,), dtype=np.float64)
+        return gym.spaces.Dict({"pixels": self._pixel_space, "goal": goal})
+
+    def _default_symmetry(self) -> Symmetry:
+        action, _ = self._representations()
+        state, groups = self._goal_state_symmetry()
+        return Symmetry(
+            C2, action_rep=action, state_rep=state, obs_transform=self._act_on_obs, skill_irreps=SKILL_IRREPS,
+            xy_rep=xy_representation(), state_groups=groups, obs_tol=PIXEL_TOL, obs_mean_tol=PIXEL_MEAN_TOL,
+        )
+
+    @staticmethod
+    def _act_on_obs(g: GroupElement, obs: dict) -> dict:
+        return {"pixels": flip_pixels(g, obs["pixels"]), "goal": xy_representation().apply(g, obs["goal"])}
+
+    def _observation(self):
+        return {"pixels": super()._observation(), "goal": self.goal.copy()}
+
+    def _reset_observation(self):
+        return {"pixels": super()._reset_observation(), "goal": self.goal.copy()}
+
+
+class QuadrupedStateGoalEnv(_GoalTask, QuadrupedStateEnv):
+    """QuadrupedGoal on state observations: qpos ⊕ qvel ⊕ goal (x, y), 47 numbers, on which s is a signed
+    permutation (the goal's (x, y) mirrored like the torso's); dynamics, goals and reward as `QuadrupedGoalEnv`.
+
+    :param floor: "radial" (symmetric) or "xy" (METRA's floor; only matters for `render`).
+    :param render_mode: None or "rgb_array" (the 64×64 mirror-plane camera).
+    """
+
+    def _observation_space(self) -> gym.Space:
+        return gym.spaces.Box(-np.inf, np.inf, shape=(self.model.nq + self.model.nv + 2,), dtype=np.float64)
+
+    def _default_symmetry(self) -> Symmetry:
+        action, _ = self._representations()
+        state, groups = self._goal_state_symmetry()
+        m, n = self.mirror, self.model.nq + self.model.nv
+        obs = signed_permutation_representation(C2, [_concat(m["qpos"], m["qvel"], ([0, 1], [1, -1]))],
+                                                name="quadruped_goal_obs")
+        obs_groups = {k: v for k, v in groups.items() if k not in ("actuator state", "goal")} | {"goal": [n, n + 1]}
+        return Symmetry(
+            C2, action_rep=action, state_rep=state, obs_rep=obs, skill_irreps=SKILL_IRREPS, xy_rep=xy_representation(),
+            state_groups=groups, obs_groups=obs_groups,
+        )
+
+    def _observation(self) -> np.ndarray:
+        return np.concatenate([super()._observation(), self.goal])

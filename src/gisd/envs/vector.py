@@ -9,7 +9,8 @@ together; a step takes actions (N, A) and returns observations (N, ...) and info
         obs, info = venv.step(policy(obs))
 
 Three back-ends sit behind that interface:
-    * the arena, natively batched in numpy (`gisd.envs.arena.arena_move` moves all N points at once),
+    * the arena and the maze, natively batched in numpy (`gisd.envs.arena.point_mass_move` moves all N
+      points at once),
     * the Ant, one MjData per environment stepped by a pool of threads (MuJoCo releases the GIL in
       mj_step); each MjData is stepped exactly as `AntEnv.step` steps its own, so the batch reproduces
       the single environment bit for bit,
@@ -28,7 +29,7 @@ import numpy as np
 
 from gisd.envs import ENVS, env_id, symmetry_of
 from gisd.envs.ant import FRAME_SKIP, ant_observation, ant_reset
-from gisd.envs.arena import arena_move, check_arena_state, initial_positions
+from gisd.envs.arena import check_point_state, initial_positions, point_mass_move
 from gisd.envs.symmetry import Symmetry
 
 
@@ -125,10 +126,11 @@ class VectorEnv(ABC):
 
 
 class ArenaVectorEnv(VectorEnv):
-    """The arena batched in numpy: N points moved by one call to `arena_move`."""
+    """The arena or the maze batched in numpy: N points moved among the template's walls by one call to `point_mass_move`."""
 
     def __init__(self, template: gym.Env, num_envs: int, seed: int | None):
         super().__init__(template, num_envs, seed)
+        self._walls, self._half_width = template.unwrapped.walls, template.unwrapped.half_width
         self._rng = np.random.default_rng(seed)
         self._xy = np.zeros((num_envs, 2))
 
@@ -139,14 +141,14 @@ class ArenaVectorEnv(VectorEnv):
         return self._xy.copy(), {"xy": self._xy.copy()}
 
     def _step(self, actions):
-        self._xy = arena_move(self._xy, actions)
+        self._xy = point_mass_move(self._xy, actions, self._walls)
         return self._xy.copy(), {"xy": self._xy.copy()}
 
     def get_state(self) -> np.ndarray:
         return self._xy.copy()
 
     def _set_state(self, states):
-        self._xy = check_arena_state(states, (self.num_envs, 2))
+        self._xy = check_point_state(states, (self.num_envs, 2), self._walls, self._half_width)
         return self._xy.copy()
 
 
@@ -279,7 +281,7 @@ def _check_num_envs(num_envs) -> int:
 def make_vector(name: str, num_envs: int, seed: int | None = None, *, threads: int | None = None) -> VectorEnv:
     """A batch of `num_envs` copies of a registered environment (short name or gisd/ id).
 
-    The arena and the Ant are natively batched; any other environment is a loop over Gymnasium ones.
+    The arena, the maze and the Ant are natively batched; any other environment is a loop over Gymnasium ones.
     Two batches built with the same seed produce the same episodes.
 
     :param threads: MuJoCo worker threads for the Ant (default: the usable cores).
@@ -287,7 +289,7 @@ def make_vector(name: str, num_envs: int, seed: int | None = None, *, threads: i
     gid = env_id(name)
     if threads is not None and gid != ENVS["ant"][0]:
         raise ValueError(f"threads is an option of the Ant batch only, not of {name!r}")
-    if gid not in (ENVS["arena"][0], ENVS["ant"][0]):
+    if gid not in (ENVS["arena"][0], ENVS["maze"][0], ENVS["ant"][0]):
         return GymLoopVectorEnv(gid, num_envs, seed)
     # One environment built the ordinary way supplies the spaces, the symmetry and (Ant) the model.
     template = gym.make(gid)

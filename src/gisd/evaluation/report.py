@@ -589,6 +589,12 @@ def write_report(root, *, out=None, levels: list[float] | None = None, evaluate:
     out = Path(out) if out is not None else root
     try:
         (out / REPORT_DIR).mkdir(parents=True, exist_ok=True)
+        probe = out / REPORT_DIR / ".write-probe"  # a full disk is found before the references are computed
+        with open(probe, "wb") as f:
+            f.write(b"\0" * 4096)
+            f.flush()
+            os.fsync(f.fileno())
+        probe.unlink()
     except OSError as exc:
         raise UserError(f"cannot write to {out}: {exc.strerror or exc}") from None
     downstream = find_downstream(root, runs)

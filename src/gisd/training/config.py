@@ -211,18 +211,34 @@ class Config:
 
 ANT = dict(env="ant", num_envs=8, grad_steps=50, steps=10_000_000, eval_every=10, checkpoint_every=10)
 QUADRUPED = dict(env="quadruped", num_envs=8, grad_steps=200, buffer_size=300_000, skill_dim=4, steps=6_000_000, eval_every=50)
-# The arena is the laptop-sized benchmark: small networks and a higher update ratio learn in minutes.
+# The Quadruped on its 45 proprioceptive numbers: the pixel setting's skills (D = 4) and METRA's state-based update
+# ratio, with networks a CPU trains in hours. One torch thread: 256-wide updates gain little from a second, and on
+# cores shared with other runs two threads were 5-30x slower.
+QUADRUPED_STATE = dict(env="quadruped-state", num_envs=8, grad_steps=50, skill_dim=4, hidden=(256, 256), steps=2_000_000,
+                       eval_every=10, checkpoint_every=10, threads=1)
+# The arena is the laptop-sized benchmark: small networks and a higher update ratio learn in minutes. Its
+# unnormalised positions (up to 20) and lr 1e-3 learn faster from nn.Linear's init than from METRA's xavier
+# init (20k steps, seed 0: METRA 292 cells against 184, GISD 398 against 199; GISD seed 1: 200 against 204;
+# a random policy covers ~184), so both methods start from it here.
 ARENA = dict(env="arena", hidden=(128, 128), lr=1e-3, num_envs=8, grad_steps=50, learning_starts=1_600, buffer_size=200_000,
-             steps=40_000, eval_every=5, checkpoint_every=10, partial_free_hidden=(64, 64))
+             steps=40_000, eval_every=5, checkpoint_every=10, partial_free_hidden=(64, 64), init="torch")
+# The maze is the arena's benchmark grown to branching corridors: the same small networks, a longer run, all of it buffered.
+MAZE = dict(ARENA, env="maze", steps=300_000, buffer_size=300_000, eval_every=10)
 
 PRESETS: dict[str, dict] = {
     "ant-metra": dict(ANT, algo="metra", normalize_obs="preset"),
-    "ant-gisd": dict(ANT, algo="gisd", policy="partial", irreps="rot1"),
+    # METRA's code normalises Ant observations; GISD does the same with the orbit average of those statistics,
+    # which keeps it exactly equivariant (docs/results/ant/README.md has the evidence and its limits)
+    "ant-gisd": dict(ANT, algo="gisd", policy="partial", irreps="rot1", normalize_obs="orbit"),
     "ant-gisd-paper": dict(ANT, algo="gisd", policy="partial", irreps="rot1"),
     "quadruped-metra": dict(QUADRUPED, algo="metra"),
     "quadruped-gisd": dict(QUADRUPED, algo="gisd", policy="equivariant", irreps="trivial,flip,trivial,flip"),
+    "quadruped-state-metra": dict(QUADRUPED_STATE, algo="metra"),
+    "quadruped-state-gisd": dict(QUADRUPED_STATE, algo="gisd", policy="equivariant", irreps="trivial,flip,trivial,flip"),
     "arena-metra": dict(ARENA, algo="metra"),
     "arena-gisd": dict(ARENA, algo="gisd", policy="equivariant", irreps="rot1"),
+    "maze-metra": dict(MAZE, algo="metra"),
+    "maze-gisd": dict(MAZE, algo="gisd", policy="equivariant", irreps="rot1"),
 }
 
 
