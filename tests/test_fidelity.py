@@ -94,12 +94,12 @@ def test_metras_initialisation_is_xavier():
     bound = math.sqrt(6 / (1024 + 1024))
     hidden = hidden.detach()
     assert float(hidden.abs().max()) <= bound and float(hidden.abs().max()) > 0.99 * bound
-    head = actor.mean_head.weight
+    head = actor.mean_head.weight.detach()
     assert float(head.std()) == pytest.approx(math.sqrt(2 / (1024 + 8)), rel=0.05)
     assert float(head.abs().max()) > bound  # a normal draw, not bounded by the uniform's edge
     critic = PlainCritic(40, (1024, 1024))
-    assert float(critic.net[2].weight.std()) == pytest.approx(math.sqrt(2 / 2048), rel=0.02)
-    assert float(critic.net[2].weight.abs().max()) > math.sqrt(6 / 2048)
+    assert float(critic.net[2].weight.detach().std()) == pytest.approx(math.sqrt(2 / 2048), rel=0.02)
+    assert float(critic.net[2].weight.detach().abs().max()) > math.sqrt(6 / 2048)
 
 
 @pytest.mark.parametrize("cls", ["plain", "equivariant"])
