@@ -406,3 +406,17 @@ def test_report_refuses_a_folder_without_runs_in_one_line(tmp_path, capsys, dama
         folder.mkdir()
     err = one_line_error(capsys, ["report", str(folder)])
     assert ("does not exist" if damage == "missing" else "no run folders") in err
+
+
+def test_a_run_this_version_cannot_read_is_left_out_of_a_report_and_named(tmp_path, capsys):
+    from gisd.training.config import ARCHITECTURE_FIELDS, preset as make_preset
+
+    for name, drop in (("new", ()), ("old", ARCHITECTURE_FIELDS)):
+        folder = tmp_path / name
+        folder.mkdir()
+        cfg = {k: v for k, v in make_preset("arena-gisd").to_dict().items() if k not in drop}
+        (folder / "config.json").write_text(json.dumps(cfg))
+        (folder / "metrics.csv").write_text("epoch,env_steps,coverage\n0,0,5\n")
+    assert find_runs(tmp_path) == [tmp_path / "new"]
+    err = capsys.readouterr().err
+    assert f"left out {tmp_path / 'old'}" in err and "predates METRA's official networks" in err

@@ -20,6 +20,7 @@ import io
 import json
 import math
 import os
+import sys
 from collections import Counter, defaultdict
 from dataclasses import dataclass
 from pathlib import Path
@@ -63,7 +64,15 @@ def find_runs(root) -> list[Path]:
     if not root.is_dir():
         raise UserError(f"{root} is not a folder" if root.exists() else f"folder {root} does not exist")
     candidates = {p.parent for p in root.glob("**/config.json")}
-    return sorted(p for p in candidates if is_run_folder(p) and not p.name.startswith("downstream"))
+    runs = sorted(p for p in candidates if is_run_folder(p) and not p.name.startswith("downstream"))
+    for folder in sorted(candidates - set(runs)):
+        if (folder / "metrics.csv").is_file() and not folder.name.startswith("downstream"):
+            # a run this version cannot read (e.g. made by networks of another shape) is left out, and said so
+            try:
+                Config.load(folder / "config.json")
+            except UserError as exc:
+                print(f"warning: left out {folder}: {exc}", file=sys.stderr)
+    return runs
 
 
 def read_metrics(folder: Path) -> list[dict]:
