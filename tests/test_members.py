@@ -1,0 +1,88 @@
+"""An ensemble of E networks is E networks: each member of a layer with members computes, bit for bit, what
+the layer alone computes, forward and backward; each member is initialised as the layer alone would be;
+and an equivariant layer's members are each equivariant."""
+
+import pytest
+import torch
+from torch import nn
+
+from gisd.agents.networks import mlp
+from gisd.groups import CyclicGroup, regular_representation
+from gisd.nn import EquivariantLinear, equivariance_error
+from gisd.nn.members import MemberLinear, member_linear, members_of, stack_members
+
+C4 = CyclicGroup(4)
+REG = regular_representation(C4)
+
+
+def test_each_member_of_a_member_linear_is_bitwise_a_single_linear_forward_and_backward():
+    torch.manual_seed(0)
+    singles = [nn.Linear(39, 64) for _ in range(3)]
+    layer = MemberLinear(39, 64, members=3)
+    with torch.no_grad():
+        layer.weight.copy_(torch.stack([s.weight for s in singles]))
+        layer.bias.copy_(torch.stack([s.bias for s in singles]))
+    x = torch.randn(3, 256, 39)
+    y = layer(x)
+    for e, s in enumerate(singles):
+        assert torch.equal(y[e], s(x[e]))
+    y.square().sum().backward()
+    for e, s in enumerate(singles):
+        s(x[e]).square().sum().backward()
+        assert torch.equal(layer.weight.grad[e], s.weight.grad) and torch.equal(layer.bias.grad[e], s.bias.grad)
+
+
+def test_a_shared_2d_input_reaches_every_member_and_one_member_reads_as_an_ordinary_layer():
+    torch.manual_seed(1)
+    layer = MemberLinear(8, 5, members=2)
+    x = torch.randn(16, 8)
+    y = layer(x)
+    assert y.shape == (2, 16, 5)
+    assert torch.equal(y[1], nn.functional.linear(x, layer.weight[1], layer.bias[1]))
+    one = MemberLinear(8, 5)
+    assert one(x).shape == (16, 5) and torch.equal(one(x), nn.functional.linear(x, one.weight[0], one.bias[0]))
+    with pytest.raises(ValueError, match="3 members for a layer of 2"):
+        member_linear(torch.randn(3, 4, 8), layer.weight, layer.bias)
+
+
+def test_a_member_is_initialised_as_the_layer_alone():
+    torch.manual_seed(2)
+    alone = nn.Linear(12, 7)
+    torch.manual_seed(2)
+    member = MemberLinear(12, 7)
+    assert torch.equal(member.weight[0], alone.weight) and torch.equal(member.bias[0], alone.bias)
+
+
+def test_stacked_networks_compute_their_members_outputs_and_refuse_other_architectures():
+    nets = []
+    for seed in range(3):
+        torch.manual_seed(seed)
+        nets.append(mlp(6, 2, (32, 32), init="xavier_uniform"))
+    stacked = stack_members(nets)
+    assert members_of(stacked) == 3 and members_of(nets[0]) == 1
+    x = torch.randn(3, 50, 6)
+    with torch.no_grad():
+        y = stacked(x)
+        for e, net in enumerate(nets):
+            assert torch.equal(y[e], net(x[e]))
+    with pytest.raises(ValueError, match="differ in architecture"):
+        stack_members([nets[0], mlp(6, 2, (16, 32))])
+
+
+def test_each_member_of_an_equivariant_layer_is_equivariant_and_its_own_layer():
+    layers = []
+    for seed in range(3):
+        torch.manual_seed(seed)
+        layers.append(EquivariantLinear(REG * 2, REG * 3, init="xavier_normal", relu_input=True))
+    stacked = stack_members(layers)
+    assert stacked.theta.shape == (3, layers[0].n_params) and stacked.members == 3
+    x = torch.randn(3, 40, 8)
+    with torch.no_grad():
+        y = stacked(x)
+        for e, layer in enumerate(layers):
+            assert torch.equal(y[e], layer(x[e]))
+    for layer in layers:  # each member alone, as the stacked layer holds it
+        assert equivariance_error(layer, REG * 2, REG * 3) < 1e-6
+    torch.manual_seed(0)
+    three = EquivariantLinear(REG * 2, REG * 3, init="xavier_normal", members=3)
+    assert not torch.equal(three.theta[0], three.theta[1])  # independent draws, not one copied
