@@ -109,14 +109,16 @@ def test_initial_log_std_is_zero_and_bounds_are_metras(cls):
     in_rep = SYM.obs_rep + ROT1
     actor = PlainActor(in_rep.size, 8, (256, 256)) if cls == "plain" else EquivariantActor(in_rep, SYM.action_rep, (256, 256))
     x = torch.randn(512, in_rep.size)
-    _, log_std = actor(x)
+    with torch.no_grad():
+        _, log_std = actor(x)
     assert abs(float(log_std.mean())) < 0.1
     head = actor.log_std_head if cls == "plain" else actor.net.log_std_head
     with torch.no_grad():
         head.theta.mul_(1e4) if cls == "equivariant" else head.weight.mul_(1e4)
         if cls == "equivariant":
             head.clear_cache()
-    _, log_std = actor(x)
+    with torch.no_grad():
+        _, log_std = actor(x)
     assert float(log_std.min()) == pytest.approx(math.log(1e-6)) and float(log_std.max()) == pytest.approx(2.0)
     assert LOG_STD_BOUNDS == (math.log(1e-6), 2.0)
 
