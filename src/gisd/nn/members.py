@@ -102,11 +102,6 @@ def stack_members(modules: list[nn.Module]) -> nn.Module:
     return out
 
 
-def member_slice(state: dict[str, torch.Tensor], index: slice | list[int], param_names: set[str]) -> dict[str, torch.Tensor]:
-    """The members `index` of a state dict of stacked parameters (other entries, shared buffers, as they are)."""
-    return {k: (v[index] if k in param_names else v) for k, v in state.items()}
-
-
 def _owner(module: nn.Module, name: str) -> tuple[nn.Module, str]:
     *path, attr = name.split(".")
     for p in path:

@@ -4,7 +4,7 @@ Inside a `torch.autocast(..., dtype=torch.bfloat16)` region (`SkillAgent(precisi
 convolution layers compute in bfloat16. bfloat16 keeps 8 significant bits, too few for what the losses
 difference and regress: φ(s′) − φ(s) between two encodings of similar size, Q-values against Bellman
 targets, and the raw observations themselves (a position of 10 is rounded to 1/16, more than a step
-moves). So a network's input and output layers (`Float32Linear`, or `EquivariantLinear(full_precision=True)`)
+moves). So a network's input and output layers (`MemberLinear(full_precision=True)`, `EquivariantLinear(full_precision=True)`)
 always compute in float32 from a float32 copy of their input, only the wide hidden-to-hidden layers
 autocast, and weight assembly (`AssembledModule.weights`) and group averaging never do. The layers' parameters, the optimiser state and the losses are float32
 throughout; an equivariant layer's weight is tied exactly, so rounding it to bfloat16 keeps it equivariant.
@@ -16,7 +16,6 @@ from contextlib import contextmanager
 
 import torch
 from torch import nn
-from torch.nn import functional as F
 
 
 @contextmanager
@@ -24,17 +23,6 @@ def no_autocast(device_type: str):
     """Leave any autocast region of `device_type` for the duration of the block."""
     with torch.autocast(device_type, enabled=False):
         yield
-
-
-class Float32Linear(nn.Linear):
-    """nn.Linear that computes in its parameters' precision even inside autocast (a network's input and
-    output layers)."""
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if not torch.is_autocast_enabled(x.device.type):
-            return F.linear(x, self.weight, self.bias)
-        with no_autocast(x.device.type):
-            return F.linear(x.to(self.weight.dtype), self.weight, self.bias)
 
 
 def init_linear(layer: nn.Module, init: str, gain: float = 1.0) -> nn.Module:
