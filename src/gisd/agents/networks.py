@@ -36,9 +36,9 @@ from torch import nn
 
 from gisd.groups import Representation, direct_sum
 from gisd.nn import EquivariantGaussianPolicy, EquivariantMLP, FlipEquivariantCNN, InvariantMLP, PixelEncoder
-from gisd.nn.members import MemberLinear
+from gisd.nn.members import MemberLinear, init_linear
 from gisd.nn.policy import LOG_STDS, bound_log_std
-from gisd.nn.precision import init_linear, no_autocast
+from gisd.nn.precision import no_autocast
 
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
 NETWORK_INITS = ("xavier", "torch")

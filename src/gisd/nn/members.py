@@ -71,6 +71,23 @@ class MemberLinear(nn.Module):
         return f"{self.in_features} → {self.out_features}, members={self.members}, bias={self.bias is not None}"
 
 
+def init_linear(layer: nn.Module, init: str, gain: float = 1.0) -> nn.Module:
+    """Initialise an nn.Linear or a `MemberLinear` in place: `torch` keeps its default, `xavier_uniform` /
+    `xavier_normal` (METRA's networks) draw each member's weight with that gain and zero the bias."""
+    if init == "torch":
+        return layer
+    if init not in ("xavier_uniform", "xavier_normal"):
+        raise ValueError(f"unknown init {init!r}; valid: torch, xavier_uniform, xavier_normal")
+    draw = nn.init.xavier_uniform_ if init == "xavier_uniform" else nn.init.xavier_normal_
+    with torch.no_grad():
+        weights = layer.weight if layer.weight.dim() == 3 else layer.weight.unsqueeze(0)
+        for w in weights:
+            draw(w, gain=gain)
+        if layer.bias is not None:
+            layer.bias.zero_()
+    return layer
+
+
 def members_of(module: nn.Module) -> int:
     """The members E of a network (every parameter carries them on its first axis)."""
     counts = {m.members for m in module.modules() if hasattr(m, "members") and isinstance(getattr(m, "members"), int)}

@@ -15,8 +15,7 @@ from torch import nn
 
 from gisd.groups import PlanarGroup, Representation, regular_representation
 from gisd.nn.linear import EquivariantLinear
-from gisd.nn.members import MemberLinear
-from gisd.nn.precision import init_linear
+from gisd.nn.members import MemberLinear, init_linear
 
 Hidden = Sequence["int | Representation"]
 

@@ -15,7 +15,6 @@ from __future__ import annotations
 from contextlib import contextmanager
 
 import torch
-from torch import nn
 
 
 @contextmanager
@@ -23,20 +22,3 @@ def no_autocast(device_type: str):
     """Leave any autocast region of `device_type` for the duration of the block."""
     with torch.autocast(device_type, enabled=False):
         yield
-
-
-def init_linear(layer: nn.Module, init: str, gain: float = 1.0) -> nn.Module:
-    """Initialise an nn.Linear or a `MemberLinear` in place: `torch` keeps its default, `xavier_uniform` /
-    `xavier_normal` (METRA's networks) draw each member's weight with that gain and zero the bias."""
-    if init == "torch":
-        return layer
-    if init not in ("xavier_uniform", "xavier_normal"):
-        raise ValueError(f"unknown init {init!r}; valid: torch, xavier_uniform, xavier_normal")
-    draw = nn.init.xavier_uniform_ if init == "xavier_uniform" else nn.init.xavier_normal_
-    with torch.no_grad():
-        weights = layer.weight if layer.weight.dim() == 3 else layer.weight.unsqueeze(0)
-        for w in weights:
-            draw(w, gain=gain)
-        if layer.bias is not None:
-            layer.bias.zero_()
-    return layer

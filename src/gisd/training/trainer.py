@@ -188,15 +188,20 @@ def event_writer(out: Path, resumed_at: int | None):
         writer.close()
 
 
-def end_epoch(run, writer, row: dict, sig: dict, *, total_epochs: int, checkpoint_every: int) -> bool:
-    """What a run (the skill trainer, a downstream run) does after each epoch: the metrics row on disk, its
-    scalars in TensorBoard, and a checkpoint when one is due (every `checkpoint_every` epochs, after the last,
-    or on a stop signal, which sets `run.stopped_by`). True when the run is to stop."""
+def log_row(run, writer, row: dict) -> None:
+    """A metrics row on disk, and its numbers in TensorBoard at the row's env step."""
     run.metrics.append(row)
     with writing(run.out / "tb"):
         for k, v in row.items():
             if isinstance(v, (int, float)) and k not in ("epoch", "env_steps"):
-                writer.add_scalar(k, v, run.env_steps)
+                writer.add_scalar(k, v, row["env_steps"])
+
+
+def end_epoch(run, writer, row: dict, sig: dict, *, total_epochs: int, checkpoint_every: int) -> bool:
+    """What a run (the skill trainer, a downstream run) does after each epoch: the metrics row on disk, its
+    scalars in TensorBoard, and a checkpoint when one is due (every `checkpoint_every` epochs, after the last,
+    or on a stop signal, which sets `run.stopped_by`). True when the run is to stop."""
+    log_row(run, writer, row)
     if run.epoch % checkpoint_every == 0 or run.epoch == total_epochs or sig["stop"]:
         with writing(run.out / "tb"):
             writer.flush()  # the events up to the checkpoint survive a kill
@@ -315,8 +320,6 @@ class Trainer:
     # ---------------------------------------------------------------- run folder
     def _check_resumable(self) -> bool:
         """Whether `out` holds a run made with this config (False: none yet); UserError if it is another run."""
-        if self.out.exists() and not self.out.is_dir():
-            raise UserError(f"--resume: {self.out} is not a folder")
         cfg_path = self.out / "config.json"
         if not cfg_path.exists():
             return False
@@ -502,12 +505,7 @@ class Trainer:
             return
         if self.metrics.path.exists() and any(r["epoch"] == 0 for r in self.metrics.read()):
             return
-        row = {"epoch": 0, "env_steps": 0, **self.evaluate()}
-        self.metrics.append(row)
-        with writing(self.out / "tb"):
-            for k in ("coverage", "coverage_frac"):
-                if row.get(k) is not None:
-                    writer.add_scalar(k, row[k], 0)
+        log_row(self, writer, {"epoch": 0, "env_steps": 0, **self.evaluate()})
 
     def update_epoch(self) -> dict:
         if len(self.buffer) < self.cfg.learning_starts:
