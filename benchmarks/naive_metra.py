@@ -27,6 +27,8 @@ import math
 import numpy as np
 import torch
 
+from gisd.nn.members import unstack_members
+
 
 def sample_tanh_normal(mean: torch.Tensor, log_std: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """a = tanh(u), u ~ N(μ, σ²) by reparameterisation, and log π(a) = Σ_i [log N(u_i; μ_i, σ_i²) − log(1 − tanh(u_i)²)]
@@ -39,13 +41,19 @@ def sample_tanh_normal(mean: torch.Tensor, log_std: torch.Tensor) -> tuple[torch
     return torch.tanh(u), (log_normal - log_jacobian).sum(-1)
 
 
+def two_critics(twin) -> list:
+    """The library's twin critic (one network of two members on a shared, fixed normaliser) as two networks."""
+    return [type(twin)(copy.deepcopy(twin.trunk), head) for head in unstack_members(twin.head)]
+
+
 class NaiveMetra:
     """METRA's update on copies of a SkillAgent's networks, written plainly."""
 
     def __init__(self, agent, lr: float = 1e-4):
         self.phi, self.actor = copy.deepcopy(agent.phi), copy.deepcopy(agent.actor)
-        self.qf1, self.qf2 = copy.deepcopy(agent.critic1), copy.deepcopy(agent.critic2)
-        self.target_qf1, self.target_qf2 = copy.deepcopy(agent.target1), copy.deepcopy(agent.target2)
+        # the library computes its twin critics as one network of two members; here they are two networks
+        self.qf1, self.qf2 = two_critics(agent.critic)
+        self.target_qf1, self.target_qf2 = two_critics(agent.target)
         self.log_dual_lam = torch.nn.Parameter(agent.log_dual_lam.detach().clone())
         self.log_alpha = torch.nn.Parameter(agent.log_alpha.detach().clone())
         self.discount, self.tau, self.slack = agent.discount, agent.tau, agent.dual_slack

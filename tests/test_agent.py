@@ -71,8 +71,8 @@ def test_actor_and_critics_stay_symmetric_after_training_steps(policy):
     g = sym.group.elements[1]
     space = FourierSpace.from_spec(sym.group, "rot1")
     with torch.no_grad():
-        q = agent.target1(batch["obs"], batch["skill"], batch["action"])
-        gq = agent.target1(act(sym.obs_rep, g, batch["obs"]), act(space.representation, g, batch["skill"]),
+        q = agent.target(batch["obs"], batch["skill"], batch["action"])
+        gq = agent.target(act(sym.obs_rep, g, batch["obs"]), act(space.representation, g, batch["skill"]),
                            act(sym.action_rep, g, batch["action"]))
     tol = 1e-4 if policy == "equivariant" else None
     if tol is not None:
@@ -82,7 +82,7 @@ def test_actor_and_critics_stay_symmetric_after_training_steps(policy):
 def test_plain_policy_breaks_equivariance():
     agent, sym = small_agent(policy="plain")
     randomise(agent.actor)
-    randomise(agent.critic1)
+    randomise(agent.critic)
     errs = symmetry_errors(agent, sym, random_batch(32, 2))
     assert errs["log_prob"] > 1e-2 and errs["critic"] > 1e-2
     assert errs["reward"] < 1e-5  # φ_F stays equivariant under GISD whatever the policy

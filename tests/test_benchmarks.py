@@ -13,6 +13,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import naive_metra  # noqa: E402
 from naive_metra import NaiveMetra  # noqa: E402
 
+from gisd.agents.networks import split_twin  # noqa: E402
 from gisd.training.config import preset  # noqa: E402
 from gisd.training.trainer import build_agent  # noqa: E402
 
@@ -42,8 +43,9 @@ def every_third_step_terminal():
 
 
 def pairs(agent, naive):
-    return [(agent.phi, naive.phi), (agent.actor, naive.actor), (agent.critic1, naive.qf1), (agent.critic2, naive.qf2),
-            (agent.target1, naive.target_qf1), (agent.target2, naive.target_qf2)]
+    (q1, q2), (t1, t2) = split_twin(agent.critic), split_twin(agent.target)
+    return [(agent.phi, naive.phi), (agent.actor, naive.actor), (q1, naive.qf1), (q2, naive.qf2),
+            (t1, naive.target_qf1), (t2, naive.target_qf2)]
 
 
 def assert_same_step(agent, naive):
@@ -72,8 +74,8 @@ def test_naive_metra_takes_the_library_update_step(steps):
     assert_same_step(agent, naive)
     # and the step did move them (the comparison is not between two untouched copies)
     fresh = metra_agent()
-    assert not torch.allclose(agent.critic1.head.net[0].weight, fresh.critic1.head.net[0].weight)
-    moved = max(float((p - q).abs().max()) for p, q in zip(agent.target1.parameters(), fresh.target1.parameters()))
+    assert not torch.allclose(agent.critic.head.net[0].weight, fresh.critic.head.net[0].weight)
+    moved = max(float((p - q).abs().max()) for p, q in zip(agent.target.parameters(), fresh.target.parameters()))
     assert moved > 1e-4  # ten times the tolerance: a target left in place would not pass
 
 

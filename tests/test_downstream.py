@@ -163,8 +163,8 @@ def test_unit_skill_normalises_and_commutes_with_the_group():
 
 def test_the_high_level_agent_acts_with_unit_skills(gisd_skills):
     sym = multigoal_symmetry()
-    actor, c1, c2 = build_high_level(gym.spaces.Box(-np.inf, np.inf, (31,)), sym, 2, gisd_skills.space.representation, (16, 16))
-    agent = HighLevelSAC(actor, c1, c2, skill_dim=2, lr=1e-3, discount=0.99, tau=0.005, alpha_init=0.1, target_entropy=-1.0,
+    actor, critic = build_high_level(gym.spaces.Box(-np.inf, np.inf, (31,)), sym, 2, gisd_skills.space.representation, (16, 16))
+    agent = HighLevelSAC(actor, critic, skill_dim=2, lr=1e-3, discount=0.99, tau=0.005, alpha_init=0.1, target_entropy=-1.0,
                          device=torch.device("cpu"))
     for deterministic in (False, True):
         a, z = agent.act(np.random.default_rng(0).normal(size=(5, 31)) * 3, deterministic=deterministic)
@@ -211,14 +211,14 @@ def randomise(module, seed=1, scale=0.3):
 def test_the_equivariant_high_level_policy_is_invariant_on_ant_multigoal():
     sym = multigoal_symmetry()
     rep = FourierSpace.from_spec(sym.group, "rot1").representation
-    actor, critic, _ = build_high_level(gym.spaces.Box(-np.inf, np.inf, (31,)), sym, 2, rep, (32, 32))
+    actor, critic = build_high_level(gym.spaces.Box(-np.inf, np.inf, (31,)), sym, 2, rep, (32, 32))
     randomise(actor)
     randomise(critic)
     obs = np.random.default_rng(0).normal(size=(32, 31)) * 2
     errs = high_level_invariance_errors(actor, critic, sym, rep, obs)
     assert max(errs.values()) < 1e-5, errs
     # and a plain high level is not: the check has teeth
-    plain, plain_q, _ = build_high_level(gym.spaces.Box(-np.inf, np.inf, (31,)), sym, 2, None, (32, 32))
+    plain, plain_q = build_high_level(gym.spaces.Box(-np.inf, np.inf, (31,)), sym, 2, None, (32, 32))
     assert high_level_invariance_errors(plain, plain_q, sym, rep, obs)["log_prob"] > 1e-2
 
 
@@ -227,7 +227,7 @@ def test_the_equivariant_high_level_policy_is_invariant_on_pixels_and_goal():
     task_env = gym.make("gisd/QuadrupedGoal-v0")
     sym = task_env.unwrapped.symmetry
     rep = FourierSpace.from_spec(sym.group, sym.skill_irreps).representation
-    actor, critic, _ = build_high_level(task_env.observation_space, sym, rep.size, rep, (16, 16))
+    actor, critic = build_high_level(task_env.observation_space, sym, rep.size, rep, (16, 16))
     rng = np.random.default_rng(0)
     obs = {"pixels": rng.integers(0, 256, (3, 9, 64, 64), dtype=np.uint8), "goal": rng.uniform(-7.5, 7.5, (3, 2))}
     errs = high_level_invariance_errors(actor, critic, sym, rep, obs, dtype=torch.float32)

@@ -235,9 +235,9 @@ def test_one_update_moves_every_target_parameter_to_one_minus_tau_old_target_plu
     # targets apart from the critics, so that a skipped or a wrong step is far from the expected one
     g = torch.Generator().manual_seed(3)
     with torch.no_grad():
-        for p in list(agent.target1.parameters()) + list(agent.target2.parameters()):
+        for p in agent.target.parameters():
             p.add_(0.1 * torch.randn(p.shape, generator=g))
-    pairs = [(agent.target1, agent.critic1), (agent.target2, agent.critic2)]
+    pairs = [(agent.target, agent.critic)]  # both twins: every parameter carries the member axis
     old = [[p.detach().clone() for p in target.parameters()] for target, _ in pairs]
     agent.update(random_batch(64, agent.skill_dim))
     tau = agent.tau
@@ -257,12 +257,12 @@ def test_target_critics_compute_with_their_updated_parameters(name):
     agent = small_agent(name)
     batch = random_batch(16, agent.skill_dim, seed=5)
     with torch.no_grad():
-        agent.target1(batch["obs"], batch["skill"], batch["action"])  # a cached assembly before the step
+        agent.target(batch["obs"], batch["skill"], batch["action"])  # a cached assembly before the step
     agent.update(random_batch(64, agent.skill_dim))
-    fresh = copy.deepcopy(agent.critic1)
-    fresh.load_state_dict(agent.target1.state_dict())
+    fresh = copy.deepcopy(agent.critic)
+    fresh.load_state_dict(agent.target.state_dict())
     with torch.no_grad():
-        torch.testing.assert_close(agent.target1(batch["obs"], batch["skill"], batch["action"]),
+        torch.testing.assert_close(agent.target(batch["obs"], batch["skill"], batch["action"]),
                                    fresh(batch["obs"], batch["skill"], batch["action"]), rtol=1e-6, atol=1e-6)
 
 
@@ -349,7 +349,7 @@ def test_gisd_agent_with_orbit_normalisation_normalises_every_network_by_the_orb
     """φ_F, the actor, both critics and both targets divide by the orbit-averaged Ant statistics."""
     agent = orbit_agent()
     hm, hs = ant_orbit_statistics_by_hand(*observation_statistics("ant"))
-    for name in ("phi", "actor", "critic1", "critic2", "target1", "target2"):
+    for name in ("phi", "actor", "critic", "target"):
         norms = [m for m in getattr(agent, name).modules() if isinstance(m, Normalizer)]
         assert len(norms) == 1 and norms[0].active, name
         close(norms[0].mean, hm, rtol=1e-6, atol=1e-7, msg=name)

@@ -67,20 +67,20 @@ def test_metras_policy_has_tanh_hidden_activations_and_phi_and_q_relu():
     agent = agent_for("metra", hidden=(32, 32))
     acts = lambda m: {type(x) for x in m.modules() if isinstance(x, (nn.Tanh, nn.ReLU))}  # noqa: E731
     assert acts(agent.actor) == {nn.Tanh}
-    assert acts(agent.phi) == {nn.ReLU} and acts(agent.critic1) == {nn.ReLU}
+    assert acts(agent.phi) == {nn.ReLU} and acts(agent.critic) == {nn.ReLU}
 
 
 def test_gisd_uses_metras_nonlinearities():
     agent = agent_for("gisd", hidden=(32, 32))
     acts = lambda m: {type(x) for x in m.modules() if isinstance(x, (nn.Tanh, nn.ReLU))}  # noqa: E731
     assert acts(agent.actor) == {nn.Tanh}
-    assert acts(agent.phi) == {nn.ReLU} and acts(agent.critic1) == {nn.ReLU}
+    assert acts(agent.phi) == {nn.ReLU} and acts(agent.critic) == {nn.ReLU}
 
 
 @pytest.mark.parametrize("algo", ["metra", "gisd"])
 def test_every_bias_starts_at_zero(algo):
     agent = agent_for(algo, hidden=(32, 32))
-    for net in (agent.phi, agent.actor, agent.critic1, agent.critic2):
+    for net in (agent.phi, agent.actor, agent.critic):
         for layer in linears(net):
             b = layer.bias
             assert b is None or float(b.detach().abs().max()) == 0.0, layer
@@ -148,15 +148,15 @@ def test_the_skill_agents_target_drops_the_bootstrap_on_terminal_steps():
              "action": torch.rand(32, 8, generator=g) * 2 - 1,
              "skill": nn.functional.normalize(torch.randn(32, 2, generator=g), dim=-1), "done": torch.ones(32)}
     seen = {}
-    original = agent.critic1.td_loss
+    original = agent.critic.td_loss
 
     def spy(obs, z, a, target):
         seen["target"] = target.clone()
         return original(obs, z, a, target)
 
-    agent.critic1.td_loss = spy
+    agent.critic.td_loss = spy
     with torch.no_grad():
-        for p in agent.target1.parameters():
+        for p in agent.target.parameters():
             p.add_(100.0)  # a huge bootstrap that must not reach the target
     agent.update(batch)
     with torch.no_grad():
@@ -184,7 +184,7 @@ def test_the_preset_statistics_are_metras_official_numbers():
 def test_metras_preset_agent_normalises_with_the_official_numbers():
     agent = agent_for("metra", hidden=(16, 16), normalize_obs="preset")
     mean, std = observation_statistics("ant")
-    for net in (agent.phi, agent.actor, agent.critic1):
+    for net in (agent.phi, agent.actor, agent.critic):
         norm = net.trunk.module
         assert norm.active
         np.testing.assert_allclose(norm.mean.numpy(), mean, rtol=1e-6)
@@ -222,7 +222,7 @@ def output_scales(algo, policy, states, seeds=range(32)):
             mean, ls = agent.actor(states, z)
             log_std.append(float(ls.mean()))
             phi.append(float(agent.phi(states).pow(2).mean().sqrt()))
-            q.append(float(agent.critic1(states, z, torch.tanh(mean)).pow(2).mean().sqrt()))
+            q.append(float(agent.critic(states, z, torch.tanh(mean))[0].pow(2).mean().sqrt()))
     return np.mean(log_std), np.mean(phi), np.mean(q)
 
 
@@ -251,7 +251,7 @@ def test_pe_sac_starts_as_equivariant_sac():
     g = torch.Generator().manual_seed(3)
     obs, z = torch.randn(256, 29, generator=g) * 2, nn.functional.normalize(torch.randn(256, 2, generator=g), dim=-1)
     a = torch.rand(256, 8, generator=g) * 2 - 1
-    actor, critic = agent.actor.head, agent.critic1.head
+    actor, critic = agent.actor.head, agent.critic.head
     assert isinstance(actor, PartialActor) and isinstance(critic, PartialCritic)
     x = agent.actor.inputs(obs, z)
     with torch.no_grad():
@@ -259,7 +259,7 @@ def test_pe_sac_starts_as_equivariant_sac():
         mean_eq, log_std_eq = actor.equivariant(x)
         assert float((torch.tanh(mean) - torch.tanh(mean_eq)).abs().max()) <= 1e-3
         assert float((log_std - log_std_eq).abs().max()) <= 1e-3
-        xa = agent.critic1.inputs(obs, z, a)
+        xa = agent.critic.inputs(obs, z, a)
         q, q_inv = critic(xa), critic.invariant(xa)
         assert float((q - q_inv).abs().max()) <= 1e-3 * max(1.0, float(q_inv.abs().max()))
     # and so it is equivariant at initialisation: deterministic actions move with the group

@@ -15,10 +15,11 @@ C4 = CyclicGroup(4)
 REG = regular_representation(C4)
 
 
-def test_each_member_of_a_member_linear_is_bitwise_a_single_linear_forward_and_backward():
+@pytest.mark.parametrize("out", [64, 1])  # one output (a critic's value): BLAS takes another path for it
+def test_each_member_of_a_member_linear_is_bitwise_a_single_linear_forward_and_backward(out):
     torch.manual_seed(0)
-    singles = [nn.Linear(39, 64) for _ in range(3)]
-    layer = MemberLinear(39, 64, members=3)
+    singles = [nn.Linear(39, out) for _ in range(3)]
+    layer = MemberLinear(39, out, members=3)
     with torch.no_grad():
         layer.weight.copy_(torch.stack([s.weight for s in singles]))
         layer.bias.copy_(torch.stack([s.bias for s in singles]))
@@ -86,3 +87,41 @@ def test_each_member_of_an_equivariant_layer_is_equivariant_and_its_own_layer():
     torch.manual_seed(0)
     three = EquivariantLinear(REG * 2, REG * 3, init="xavier_normal", members=3)
     assert not torch.equal(three.theta[0], three.theta[1])  # independent draws, not one copied
+
+
+@pytest.mark.parametrize("policy", ["plain", "equivariant", "partial"])
+def test_the_twin_critic_is_bitwise_the_two_critics_it_was_built_from(policy):
+    """One network of two members computes Q₁ and Q₂ of the two critics built alone, and their gradients."""
+    from gisd.agents.networks import split_twin
+    from gisd.envs import make, symmetry_of
+    from gisd.training.config import preset
+    from gisd.training.trainer import build_agent
+
+    env = make("arena")
+    sym = symmetry_of(env)
+    cfg = preset("arena-metra" if policy == "plain" else "arena-gisd").override(policy=policy, hidden=(32, 32),
+                                                                                partial_free_hidden=(16, 16))
+    torch.manual_seed(0)
+    agent = build_agent(cfg, env.observation_space.shape, 2, sym, torch.device("cpu"))
+    assert members_of(agent.critic) == 2 and members_of(agent.target) == 2
+    q1, q2 = split_twin(agent.critic)
+    g = torch.Generator().manual_seed(1)
+    obs, a = torch.randn(64, env.observation_space.shape[0], generator=g) * 5, torch.rand(64, 2, generator=g) * 2 - 1
+    z = nn.functional.normalize(torch.randn(64, agent.skill_dim, generator=g), dim=-1)
+    q = agent.critic(obs, z, a)
+    assert q.shape == (2, 64) and not torch.equal(q[0], q[1])  # two critics, not one twice
+    assert torch.equal(q[0], q1(obs, z, a)) and torch.equal(q[1], q2(obs, z, a))
+    y = torch.randn(64, generator=g)
+    agent.critic.td_loss(obs, z, a, y).backward()
+    (q1.td_loss(obs, z, a, y) + q2.td_loss(obs, z, a, y)).backward()
+    for (name, p), p1, p2 in zip(agent.critic.named_parameters(), q1.parameters(), q2.parameters()):
+        assert torch.equal(p.grad[0], p1.grad[0]) and torch.equal(p.grad[1], p2.grad[0]), name
+
+
+def test_sac_refuses_a_critic_that_is_not_a_twin():
+    from gisd.agents.networks import PlainActor, PlainCritic
+    from gisd.agents.sac import SoftActorCritic
+
+    with pytest.raises(ValueError, match="twin critics"):
+        SoftActorCritic(PlainActor(4, 2, (8,)), PlainCritic(6, (8,)), discount=0.99, tau=0.005, alpha_init=0.1,
+                        target_entropy=-2.0)

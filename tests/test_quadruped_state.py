@@ -73,12 +73,12 @@ def high_level(equivariant: bool, seed: int = 1) -> tuple[HighLevelSAC, FourierS
     obs_space, sym = env.observation_space, env.unwrapped.symmetry
     env.close()
     space = FourierSpace.from_spec(sym.group, SKILL_IRREPS)
-    actor, c1, c2 = build_high_level(obs_space, sym, 4, space.representation if equivariant else None, (32, 32))
+    actor, critic = build_high_level(obs_space, sym, 4, space.representation if equivariant else None, (32, 32))
     gen = torch.Generator().manual_seed(seed)
     with torch.no_grad():
         for p in actor.parameters():
             p.copy_(torch.randn(p.shape, generator=gen) * 0.3)
-    agent = HighLevelSAC(actor, c1, c2, skill_dim=4, lr=1e-3, discount=0.99, tau=0.005, alpha_init=0.1,
+    agent = HighLevelSAC(actor, critic, skill_dim=4, lr=1e-3, discount=0.99, tau=0.005, alpha_init=0.1,
                          target_entropy=-2.0, device=torch.device("cpu"))
     return agent, space
 

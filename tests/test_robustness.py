@@ -462,14 +462,14 @@ def test_nan_weights_with_finite_losses_are_never_checkpointed(tmp_path, capsys,
         calls.append(1)
         if len(calls) == 12:
             with torch.no_grad():
-                next(self.critic2.parameters()).view(-1)[0] = float("inf")
+                next(self.critic.parameters()).view(-1)[-1] = float("inf")
         return out
 
     monkeypatch.setattr(SkillAgent, "update", update_then_poison)
     out = tmp_path / "run"
     rc, _, err = in_process(train_args(out), capsys)
     assert rc == 1
-    assert "non-finite weights (critic2." in err and "at env step 2400" in err, err
+    assert "non-finite weights (critic." in err and "at env step 2400" in err, err
     assert finite_checkpoints(out) == [1, 2]
 
 

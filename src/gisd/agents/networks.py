@@ -28,6 +28,7 @@ default (`partial_free_hidden`), which keeps PE-SAC's cost close to Equivariant 
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,7 +37,7 @@ from torch import nn
 
 from gisd.groups import Representation, direct_sum
 from gisd.nn import EquivariantGaussianPolicy, EquivariantMLP, FlipEquivariantCNN, InvariantMLP, PixelEncoder
-from gisd.nn.members import MemberLinear, init_linear
+from gisd.nn.members import MemberLinear, init_linear, stack_members, unstack_members
 from gisd.nn.policy import LOG_STDS, bound_log_std
 from gisd.nn.precision import no_autocast
 
@@ -215,13 +216,17 @@ class GroupAverage(nn.Module):
             self.register_buffer("m_out", out)
 
     def forward(self, f, x):
+        """x is (B, d); f may be a network of E members, whose (E, ·, out) outputs are averaged member by member."""
+        if x.dim() != 2:
+            raise ValueError(f"GroupAverage takes inputs (B, d), got {tuple(x.shape)}")
+        G, B = self.m_in.shape[0], x.shape[0]
         with no_autocast(x.device.type):  # the group action is exact; only f may compute in lower precision
             gx = torch.einsum("gij,bj->gbi", self.m_in, x.to(self.m_in.dtype))
-        fx = f(gx.reshape(-1, x.shape[-1])).reshape(self.m_in.shape[0], x.shape[0], -1)
+        fx = f(gx.reshape(-1, x.shape[-1])).unflatten(-2, (G, B))
         if not self.invariant:  # ρ(g)⁻¹ = ρ(g)ᵀ
             with no_autocast(x.device.type):
-                fx = torch.einsum("gji,gbj->gbi", self.m_out, fx.to(self.m_out.dtype))
-        return fx.mean(0)
+                fx = torch.einsum("gji,...gbj->...gbi", self.m_out, fx.to(self.m_out.dtype))
+        return fx.mean(-3)
 
 
 def gate_target(discrepancy_sq: torch.Tensor, noise: torch.Tensor | float) -> torch.Tensor:
@@ -264,6 +269,21 @@ class PartialActor(PlainActor):
 
 
 # ------------------------------------------------------------------ critics
+def member_sum(per_member, x: torch.Tensor) -> torch.Tensor:
+    """Σ_e per_member(x[e]) over the members of x (E, B, ·), or per_member(x) for a single network's (B, ·).
+
+    Each member's mean is the reduction a network alone computes (a mean over a row of a 2-D tensor need not
+    round as a 1-D mean does), so that twin critics in one network train bit for bit as two networks."""
+    if x.dim() == 1:
+        return per_member(x)
+    return sum(per_member(x[e]) for e in range(x.shape[0]))
+
+
+def td_error(q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """½ E[(Q − y)²] of each member of Q (E, B), summed over the members; Q (B,) is a single critic."""
+    return member_sum(lambda qe: 0.5 * ((qe - target) ** 2).mean(), q)
+
+
 class PlainCritic(nn.Module):
     def __init__(self, in_dim: int, hidden, style: NetworkStyle = METRA_STYLE):
         super().__init__()
@@ -274,7 +294,7 @@ class PlainCritic(nn.Module):
         return self.net(x).squeeze(-1)
 
     def td_loss(self, x, target):
-        return 0.5 * ((self(x) - target) ** 2).mean()
+        return td_error(self(x), target)
 
 
 class InvariantCritic(PlainCritic):
@@ -317,14 +337,53 @@ class PartialCritic(nn.Module):
         return self.free(x)
 
     def td_loss(self, x, target):
+        # every term per member (the last axis is the batch), summed over the members
         q_free = self.free(x)
-        free_err = ((q_free - target) ** 2).mean()
+        free_err = ((q_free - target) ** 2).mean(-1, keepdim=True)
         with torch.no_grad():
-            d2 = (q_free - self.average(self.free, x).squeeze(-1)) ** 2
+            d2 = (q_free - self.average(self.free.net, x).squeeze(-1)) ** 2
             lam_target = gate_target(d2, self.tolerance * target.var() + free_err)
         with no_autocast(x.device.type):  # (autocast refuses binary cross-entropy)
-            gate_loss = nn.functional.binary_cross_entropy(self.gate(x), lam_target)
-        return self.invariant.td_loss(x, target) + 0.5 * free_err + gate_loss
+            gate_loss = nn.functional.binary_cross_entropy(self.gate(x), lam_target, reduction="none").mean(-1).sum()
+        return self.invariant.td_loss(x, target) + 0.5 * free_err.sum() + gate_loss
+
+
+def member_cat(parts: list[torch.Tensor]) -> torch.Tensor:
+    """Concatenate features on the last axis; 2-D parts (B, ·) are shared by the members of 3-D ones (E, B, ·)."""
+    lead = max(parts, key=lambda t: t.dim()).shape[:-1]
+    return torch.cat([t.expand(*lead, t.shape[-1]) for t in parts], dim=-1)
+
+
+class MemberTrunks(nn.Module):
+    """The trunks of E critics that learn their own features (pixel encoders), side by side: (E, B, F)."""
+
+    def __init__(self, trunks: list[Trunk]):
+        super().__init__()
+        self.trunks = nn.ModuleList(trunks)
+        self.out_dim, self.out_rep = trunks[0].out_dim, trunks[0].out_rep
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.stack([t(obs) for t in self.trunks])
+
+
+def twin_critic(make) -> nn.Module:
+    """Two critics from `make()` (each built alone, from the random stream in turn) as one network of 2 members.
+
+    The heads are stacked on their member axis (`stack_members`), so one batched pass computes both and
+    member e is bit for bit the e-th critic alone. A trunk without parameters (the fixed normaliser) is
+    shared; trunks that learn (pixel encoders) stay one per critic (`MemberTrunks`).
+    """
+    critics = [make(), make()]
+    first = critics[0]
+    trunk = first.trunk if not any(True for _ in first.trunk.parameters()) else MemberTrunks([c.trunk for c in critics])
+    return type(first)(trunk, stack_members([c.head for c in critics]))
+
+
+def split_twin(critic: nn.Module) -> list[nn.Module]:
+    """The two members of a `twin_critic` as the two critics alone (copies): what it would be without members."""
+    trunk = critic.trunk
+    trunks = list(trunk.trunks) if isinstance(trunk, MemberTrunks) else [trunk, trunk]
+    return [type(critic)(copy.deepcopy(t), head) for t, head in zip(trunks, unstack_members(critic.head))]
 
 
 class SkillActor(nn.Module):
@@ -352,7 +411,7 @@ class SkillCritic(nn.Module):
         self.trunk, self.head = trunk, head
 
     def inputs(self, obs, z, a):
-        return torch.cat([self.trunk(obs), z, a], dim=-1)
+        return member_cat([self.trunk(obs), z, a])
 
     def forward(self, obs, z, a):
         return self.head(self.inputs(obs, z, a))
@@ -368,7 +427,8 @@ class SkillCritic(nn.Module):
 def build_networks(*, obs_shape, action_dim: int, skill_dim: int, hidden, algo: str, policy: str, symmetry,
                    skill_rep: Representation | None, normalizer_stats=None, free_hidden=(256, 256),
                    gate_tolerance: float = 0.1, style: NetworkStyle = METRA_STYLE):
-    """φ, actor and two critics for METRA (algo='metra') or GISD (algo='gisd', with `policy`)."""
+    """φ, actor and the twin critics (one network of 2 members, `twin_critic`) for METRA (algo='metra') or
+    GISD (algo='gisd', with `policy`)."""
     group = symmetry.group if symmetry is not None else None
     obs_rep = symmetry.obs_rep if symmetry is not None else None
 
@@ -397,9 +457,10 @@ def build_networks(*, obs_shape, action_dim: int, skill_dim: int, hidden, algo: 
             return SkillCritic(trunk, InvariantCritic(in_rep, hidden, style))
         return SkillCritic(trunk, PartialCritic(in_rep, hidden, free_hidden=free_hidden, tolerance=gate_tolerance, style=style))
 
-    pi, q1, q2 = actor(), critic(), critic()
+    pi, q = actor(), twin_critic(critic)
     if policy == "partial" and gisd:
         if len(obs_shape) != 1:
             raise ValueError("PE-SAC (policy 'partial') needs vector observations: its actor reads the critic's gate")
-        pi.head.follow(lambda x, a: q1.head.gate(torch.cat([x, a], dim=-1)))
-    return phi, pi, q1, q2
+        # the first twin's gate, as two separate critics had it
+        pi.head.follow(lambda x, a: q.head.gate(torch.cat([x, a], dim=-1))[0])
+    return phi, pi, q

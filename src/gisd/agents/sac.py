@@ -5,6 +5,9 @@ and the reward of φ) and the downstream high-level policy (`gisd.downstream.Hig
 and semi-MDP rewards). The networks take the conditioning inputs as separate arguments:
 `actor(*x) -> (μ, log σ)`, `critic(*x, a) -> Q`, `critic.td_loss(*x, a, y)`.
 
+The twin critics are one network of two members (`gisd.nn.members`, built by `twin_critic`): Q is (2, B),
+one batched pass computes both, and member e is bit for bit the critic it would be alone.
+
 A step runs the twin critics, then the actor (against the just-updated critics, whose own weights take
 no gradient there), then α, then the Polyak update of the target critics.
 """
@@ -20,6 +23,7 @@ from torch.autograd.graph import increment_version
 
 from gisd.agents import losses
 from gisd.nn import tanh_gaussian_sample
+from gisd.nn.members import members_of
 from gisd.nn.precision import no_autocast
 
 
@@ -83,24 +87,26 @@ class SoftActorCritic(Learner):
     """The SAC half of a learner. Subclasses add their optimisers with `sac_optimizers` and may train
     further policies beside the actor (`extra_actor_loss`)."""
 
-    def __init__(self, actor, critic1, critic2, *, discount: float, tau: float, alpha_init: float, target_entropy: float):
+    def __init__(self, actor, critic, *, discount: float, tau: float, alpha_init: float, target_entropy: float):
         super().__init__()
-        self.actor, self.critic1, self.critic2 = actor, critic1, critic2
-        self.target1, self.target2 = copy.deepcopy(critic1), copy.deepcopy(critic2)
-        for p in list(self.target1.parameters()) + list(self.target2.parameters()):
+        if members_of(critic) != 2:
+            raise ValueError(f"SAC needs twin critics, one network of 2 members (twin_critic); got {members_of(critic)}")
+        self.actor, self.critic = actor, critic
+        self.target = copy.deepcopy(critic)
+        for p in self.target.parameters():
             p.requires_grad_(False)
         self.log_alpha = torch.nn.Parameter(torch.tensor(float(np.log(alpha_init))))
         self.discount, self.tau, self.target_entropy = discount, tau, target_entropy
 
     def sac_optimizers(self, lr: float, device: torch.device) -> dict[str, torch.optim.Optimizer]:
         return {
-            "critic": make_adam(list(self.critic1.parameters()) + list(self.critic2.parameters()), lr, device),
+            "critic": make_adam(self.critic.parameters(), lr, device),
             "actor": make_adam(self.actor.parameters(), lr, device),
             "alpha": make_adam([self.log_alpha], lr, device),
         }
 
     def min_q(self, *x_and_a):
-        return torch.min(self.critic1(*x_and_a), self.critic2(*x_and_a))
+        return self.critic(*x_and_a).amin(0)
 
     def extra_actor_loss(self, x: tuple, alpha: torch.Tensor) -> torch.Tensor | float:
         """Losses of further policies trained beside the actor, inside the actor step (critics frozen)."""
@@ -113,13 +119,13 @@ class SoftActorCritic(Learner):
         with torch.no_grad():
             alpha = self.log_alpha.exp()
             next_action, next_log_prob = tanh_gaussian_sample(*self.actor(*next_x))
-            next_q = torch.min(self.target1(*next_x, next_action), self.target2(*next_x, next_action))
+            next_q = self.target(*next_x, next_action).amin(0)
             target = losses.bellman_target(reward, next_q, next_log_prob, alpha, self.discount, done)
-        critic_loss = self.critic1.td_loss(*x, action, target) + self.critic2.td_loss(*x, action, target)
+        critic_loss = self.critic.td_loss(*x, action, target)  # the sum of the two members' losses
         self._step("critic", critic_loss)
 
         # the critics only pass gradients to the action: their own weights need none here
-        with frozen(self.critic1, self.critic2):
+        with frozen(self.critic):
             new_action, log_prob = tanh_gaussian_sample(*self.actor(*x))
             actor_loss = losses.actor_loss(self.min_q(*x, new_action), log_prob, alpha) + self.extra_actor_loss(x, alpha)
             self._step("actor", actor_loss)
@@ -127,7 +133,6 @@ class SoftActorCritic(Learner):
         alpha_loss = losses.alpha_loss(self.log_alpha, log_prob, self.target_entropy)
         self._step("alpha", alpha_loss)
 
-        losses.polyak_update(self.target1, self.critic1, self.tau)
-        losses.polyak_update(self.target2, self.critic2, self.tau)
+        losses.polyak_update(self.target, self.critic, self.tau)
         return {"loss/critic": critic_loss.detach(), "loss/actor": actor_loss.detach(), "loss/alpha": alpha_loss.detach(),
                 "alpha": alpha, "q": target.mean(), "entropy": -log_prob.mean().detach()}

@@ -28,10 +28,10 @@ class NonFiniteError(RuntimeError):
 
 
 class SkillAgent(SoftActorCritic):
-    def __init__(self, phi, actor, critic1, critic2, *, action_dim: int, skill_dim: int, lr: float, discount: float,
+    def __init__(self, phi, actor, critic, *, action_dim: int, skill_dim: int, lr: float, discount: float,
                  tau: float, alpha_init: float, target_entropy: float, dual_lam_init: float, dual_slack: float,
                  constraint: str, device: torch.device, precision: str = "fp32"):
-        super().__init__(actor, critic1, critic2, discount=discount, tau=tau, alpha_init=alpha_init,
+        super().__init__(actor, critic, discount=discount, tau=tau, alpha_init=alpha_init,
                          target_entropy=target_entropy)
         if precision not in PRECISIONS:
             raise ValueError(f"unknown precision {precision!r}; valid: {', '.join(PRECISIONS)}")
@@ -108,7 +108,7 @@ class SkillAgent(SoftActorCritic):
         loss = 0.0
         for m, s in self.actor.extra_policies(obs, z):
             a_k, lp_k = tanh_gaussian_sample(m, s)
-            q_k = torch.min(self.critic1.free_value(obs, z, a_k), self.critic2.free_value(obs, z, a_k))
+            q_k = self.critic.free_value(obs, z, a_k).amin(0)
             loss = loss + losses.actor_loss(q_k, lp_k, alpha)
         return loss
 

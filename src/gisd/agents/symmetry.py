@@ -22,7 +22,7 @@ def agent_symmetry_errors(agent, symmetry, skill_rep, batch: dict) -> dict[str, 
     errs = {"phi": 0.0, "reward": 0.0, "log_prob": 0.0, "critic": 0.0}
     r = losses.skill_reward(agent.phi(obs), agent.phi(nxt), z)
     lp = tanh_gaussian_log_prob(*agent.actor(obs, z), a)
-    q = agent.critic1(obs, z, a)
+    q = agent.critic(obs, z, a)
     scale_lp, scale_q = max(1.0, float(lp.abs().max())), max(1.0, float(q.abs().max()))
     for g in symmetry.group:
         gs, gn = act(symmetry.obs_rep, g, obs), act(symmetry.obs_rep, g, nxt)
@@ -30,5 +30,5 @@ def agent_symmetry_errors(agent, symmetry, skill_rep, batch: dict) -> dict[str, 
         errs["phi"] = max(errs["phi"], float((agent.phi(gs) - act(skill_rep, g, agent.phi(obs))).abs().max()))
         errs["reward"] = max(errs["reward"], float((losses.skill_reward(agent.phi(gs), agent.phi(gn), gz) - r).abs().max()))
         errs["log_prob"] = max(errs["log_prob"], float((tanh_gaussian_log_prob(*agent.actor(gs, gz), ga) - lp).abs().max()) / scale_lp)
-        errs["critic"] = max(errs["critic"], float((agent.critic1(gs, gz, ga) - q).abs().max()) / scale_q)
+        errs["critic"] = max(errs["critic"], float((agent.critic(gs, gz, ga) - q).abs().max()) / scale_q)
     return errs

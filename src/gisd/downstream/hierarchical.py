@@ -54,7 +54,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from gisd.agents.networks import EquivariantActor, InvariantCritic, PlainActor, PlainCritic
+from gisd.agents.networks import EquivariantActor, InvariantCritic, PlainActor, PlainCritic, member_cat, twin_critic
 from gisd.agents.sac import SoftActorCritic
 from gisd.envs import make, symmetry_of
 from gisd.envs.ant import OBS_DIM as ANT_OBS_DIM
@@ -386,7 +386,7 @@ class HighLevelCritic(nn.Module):
         self.trunk, self.head = trunk, head
 
     def inputs(self, obs, a):
-        return torch.cat([self.trunk(obs), a], dim=-1)
+        return member_cat([self.trunk(obs), a])
 
     def forward(self, obs, a):
         return self.head(self.inputs(obs, a))
@@ -396,8 +396,9 @@ class HighLevelCritic(nn.Module):
 
 
 def build_high_level(obs_space: gym.Space, symmetry: Symmetry | None, skill_dim: int, skill_rep: Representation | None,
-                     hidden) -> tuple[HighLevelActor, HighLevelCritic, HighLevelCritic]:
-    """Actor and twin critics: Equivariant SAC when `skill_rep` is given (the skills' ρ_Z), plain SAC otherwise."""
+                     hidden) -> tuple[HighLevelActor, HighLevelCritic]:
+    """Actor and twin critics (one network of 2 members, `twin_critic`): Equivariant SAC when `skill_rep` is
+    given (the skills' ρ_Z), plain SAC otherwise."""
     equivariant = skill_rep is not None
 
     def trunk():
@@ -416,7 +417,7 @@ def build_high_level(obs_space: gym.Space, symmetry: Symmetry | None, skill_dim:
                 return HighLevelCritic(t, PlainCritic(t.out_dim + skill_dim, hidden))
             return HighLevelCritic(t, InvariantCritic(direct_sum([t.out_rep, skill_rep]), hidden))
 
-        return actor, critic(), critic()
+        return actor, twin_critic(critic)
     except ValueError as exc:  # a width that is not a multiple of |G|, a skill representation that is not a signed permutation
         raise UserError(f"cannot build the high-level networks: {exc}") from None
 
@@ -445,9 +446,9 @@ class HighLevelSAC(SoftActorCritic):
     """SAC (`gisd.agents.sac`) on semi-MDP transitions (s, a, R, s'): twin critics, then the actor, then α,
     then the targets; γ per high-level step, and episodes end by time limit only."""
 
-    def __init__(self, actor: HighLevelActor, critic1: HighLevelCritic, critic2: HighLevelCritic, *, skill_dim: int,
+    def __init__(self, actor: HighLevelActor, critic: HighLevelCritic, *, skill_dim: int,
                  lr: float, discount: float, tau: float, alpha_init: float, target_entropy: float, device: torch.device):
-        super().__init__(actor, critic1, critic2, discount=discount, tau=tau, alpha_init=alpha_init,
+        super().__init__(actor, critic, discount=discount, tau=tau, alpha_init=alpha_init,
                          target_entropy=target_entropy)
         self.skill_dim = skill_dim
         self.to(device)
@@ -882,8 +883,8 @@ class Downstream:
         self.equivariant = uses_equivariant_high_level(cfg, self.skills)
         D = self.skills.skill_dim
         rep = self.skills.space.representation if self.equivariant else None
-        actor, c1, c2 = build_high_level(self.envs.observation_space, self.envs.symmetry, D, rep, tuple(cfg.hidden))
-        self.agent = HighLevelSAC(actor, c1, c2, skill_dim=D, lr=cfg.lr, discount=cfg.discount, tau=cfg.tau,
+        actor, critic = build_high_level(self.envs.observation_space, self.envs.symmetry, D, rep, tuple(cfg.hidden))
+        self.agent = HighLevelSAC(actor, critic, skill_dim=D, lr=cfg.lr, discount=cfg.discount, tau=cfg.tau,
                                   alpha_init=cfg.alpha_init, target_entropy=-cfg.target_entropy_scale * D, device=self.device)
         self.steps_per_epoch = cfg.num_envs * self.envs.horizon
         self.epochs = math.ceil(cfg.steps / self.steps_per_epoch)

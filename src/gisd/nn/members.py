@@ -30,6 +30,10 @@ def member_linear(x: torch.Tensor, W: torch.Tensor, b: torch.Tensor | None) -> t
         x = x.expand(E, *x.shape)
     if x.shape[0] != E:
         raise ValueError(f"an input of {x.shape[0]} members for a layer of {E}")
+    if W.shape[1] == 1:
+        # a single output (a critic's value) is a matrix-vector product, which BLAS sums in another order than
+        # a batched matrix product: one small product per member keeps each member bit for bit the layer alone
+        return torch.stack([F.linear(x[e], W[e], None if b is None else b[e]) for e in range(E)])
     if b is None:
         return torch.bmm(x, W.transpose(1, 2))
     return torch.baddbmm(b.unsqueeze(1), x, W.transpose(1, 2))
@@ -116,6 +120,25 @@ def stack_members(modules: list[nn.Module]) -> nn.Module:
             m.members = m.members * len(modules)
         if hasattr(m, "clear_cache"):
             m.clear_cache()
+    return out
+
+
+def unstack_members(module: nn.Module) -> list[nn.Module]:
+    """The inverse of `stack_members`: each member of a network as a one-member network of its own (copies)."""
+    E = members_of(module)
+    out = []
+    for e in range(E):
+        one = copy.deepcopy(module)
+        with torch.no_grad():
+            for name, p in module.named_parameters():
+                owner, attr = _owner(one, name)
+                setattr(owner, attr, nn.Parameter(p[e:e + 1].clone(), requires_grad=p.requires_grad))
+        for m in one.modules():
+            if hasattr(m, "members") and isinstance(m.members, int):
+                m.members = 1
+            if hasattr(m, "clear_cache"):
+                m.clear_cache()
+        out.append(one)
     return out
 
 

@@ -107,13 +107,13 @@ def build_agent(cfg: Config, obs_shape, action_dim: int, symmetry, device: torch
     if cfg.algo == "gisd" and cfg.policy != "plain" and symmetry is None:
         raise UserError(f"an {cfg.policy} policy needs an environment that declares a symmetry")
     skill_dim = space.dim if space is not None else cfg.skill_dim
-    phi, actor, c1, c2 = build_networks(
+    phi, actor, critic = build_networks(
         obs_shape=obs_shape, action_dim=action_dim, skill_dim=skill_dim, hidden=tuple(cfg.hidden), algo=cfg.algo,
         policy=cfg.policy, symmetry=symmetry, skill_rep=space.representation if space is not None else None,
         normalizer_stats=normalizer_stats(cfg, symmetry),
         free_hidden=tuple(cfg.partial_free_hidden), gate_tolerance=cfg.partial_gate_tolerance,
         style=NetworkStyle(actor_activation=cfg.actor_activation, init=cfg.init, log_std=cfg.log_std))
-    return SkillAgent(phi, actor, c1, c2, action_dim=action_dim, skill_dim=skill_dim, lr=cfg.lr, discount=cfg.discount,
+    return SkillAgent(phi, actor, critic, action_dim=action_dim, skill_dim=skill_dim, lr=cfg.lr, discount=cfg.discount,
                       tau=cfg.tau, alpha_init=cfg.alpha_init, target_entropy=-cfg.target_entropy_scale * action_dim,
                       dual_lam_init=cfg.dual_lam_init, dual_slack=cfg.dual_slack, constraint=cfg.constraint, device=device,
                       precision=cfg.precision)
