@@ -23,7 +23,8 @@ from gisd.envs.maze import (
     scripted_waypoints,
 )
 from gisd.envs.vector import ArenaVectorEnv, make_vector
-from gisd.evaluation.baselines import dead_ends_reached, reference_coverage, scripted_coverage
+from gisd.evaluation.baselines import reference_coverage, scripted_coverage
+from gisd.evaluation.coverage import dead_ends_reached
 
 SYM = arena_symmetry()
 FREE = {tuple(c) for c in free_cells(WALLS, HALF_WIDTH)}

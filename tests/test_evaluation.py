@@ -70,7 +70,9 @@ def test_a_straight_skill_covers_one_cell_per_unit_and_a_full_sweep_the_whole_re
     line = np.stack([0.5 + np.arange(11.0), np.full(11, 0.5)], axis=-1)[None]
     assert coverage_metrics(line)["coverage"] == 11
     centres = np.stack(np.meshgrid(np.arange(-2, 2) + 0.5, np.arange(-2, 2) + 0.5), axis=-1).reshape(1, -1, 2)
-    assert coverage_metrics(centres, region=(-2.0, 2.0, -2.0, 2.0)) == {"coverage": 16, "coverage_frac": 1.0}
+    assert coverage_metrics(centres, region=(-2.0, 2.0, -2.0, 2.0)) == {"coverage": 16, "coverage_frac": 1.0, "dead_ends": None}
+    one_end = np.array([[-2.0, -1.0, -2.0, -1.0], [5.0, 6.0, 5.0, 6.0]])  # a box the centres reach, one they do not
+    assert coverage_metrics(centres, dead_ends=one_end)["dead_ends"] == 1
 
 
 # ------------------------------------------------------------------ orbit consistency

@@ -28,7 +28,7 @@ from gisd.envs import make, symmetry_of
 from gisd.envs.arena import cell_coverage, free_cells
 from gisd.envs.vector import make_vector
 from gisd.errors import UserError
-from gisd.evaluation.coverage import coverage, region_coverage
+from gisd.evaluation.coverage import coverage, dead_ends_reached, region_coverage
 
 Policy = Callable[[np.ndarray, int], np.ndarray]
 """(positions (N, 2), step t) -> actions (N, A)."""
@@ -71,14 +71,6 @@ def rollout(env: str, policy: Policy, n: int, seed: int) -> np.ndarray:
             _, info = venv.step(policy(xy[-1], t))
             xy.append(info["xy"])
     return np.stack(xy, axis=1)
-
-
-def dead_ends_reached(xy: np.ndarray, dead_ends: np.ndarray) -> int:
-    """How many of the boxes (x0, x1, y0, y1) hold at least one of the positions (..., 2)."""
-    p = np.asarray(xy, dtype=np.float64).reshape(-1, 1, 2)
-    inside = (dead_ends[:, 0] <= p[..., 0]) & (p[..., 0] <= dead_ends[:, 1])
-    inside &= (dead_ends[:, 2] <= p[..., 1]) & (p[..., 1] <= dead_ends[:, 3])
-    return int(inside.any(axis=0).sum())
 
 
 def _measure(xy: np.ndarray, d: dict) -> dict:

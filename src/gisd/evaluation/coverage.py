@@ -40,3 +40,11 @@ def region_coverage(xy: np.ndarray, region: tuple[float, float, float, float], c
     nx, ny = int(np.ceil(xmax / cell)) - x0, int(np.ceil(ymax / cell)) - y0
     inside = {(i, j) for i, j in visited_cells(xy, cell) if x0 <= i < x0 + nx and y0 <= j < y0 + ny}
     return len(inside) / (nx * ny)
+
+
+def dead_ends_reached(xy: np.ndarray, dead_ends: np.ndarray) -> int:
+    """How many of the boxes (x0, x1, y0, y1) hold at least one of the positions (..., 2)."""
+    p = np.asarray(xy, dtype=np.float64).reshape(-1, 1, 2)
+    inside = (dead_ends[:, 0] <= p[..., 0]) & (p[..., 0] <= dead_ends[:, 1])
+    inside &= (dead_ends[:, 2] <= p[..., 1]) & (p[..., 1] <= dead_ends[:, 3])
+    return int(inside.any(axis=0).sum())

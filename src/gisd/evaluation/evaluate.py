@@ -22,9 +22,9 @@ import torch
 from gisd.envs import declared, make
 from gisd.envs.vector import make_vector
 from gisd.errors import UserError
-from gisd.evaluation.coverage import coverage, evaluation_skill_seed, region_coverage
+from gisd.evaluation.coverage import coverage, dead_ends_reached, evaluation_skill_seed, region_coverage
 from gisd.training import checkpoint as ckpt
-from gisd.training.config import Config
+from gisd.training.config import PRESETS, Config, default_preset_for
 
 EVAL_DIR = "eval"
 """Where `evaluate_run` writes inside a run folder (unless told otherwise)."""
@@ -139,9 +139,11 @@ def rollout_skills(agent, env_name: str, z: np.ndarray, seed: int, deterministic
     return {"xy": np.stack(xy, axis=1), "phi": np.stack(phi, axis=1)}
 
 
-def coverage_metrics(xy: np.ndarray, region=None) -> dict:
-    """METRA's count of visited 1×1 cells and GISD's fraction of the region's cells (None without a region)."""
-    return {"coverage": coverage(xy), "coverage_frac": region_coverage(xy, region) if region is not None else None}
+def coverage_metrics(xy: np.ndarray, region=None, dead_ends=None) -> dict:
+    """METRA's count of visited 1×1 cells, GISD's fraction of the region's cells (None without a region) and
+    how many of the environment's dead ends the skills reach (None where it declares none: the maze does)."""
+    return {"coverage": coverage(xy), "coverage_frac": region_coverage(xy, region) if region is not None else None,
+            "dead_ends": dead_ends_reached(xy, dead_ends) if dead_ends is not None else None}
 
 
 def coverage_region(env_name: str):
@@ -185,7 +187,7 @@ def evaluate_run(run_dir, *, skills: int = METRA_SKILLS, seed: int | None = None
         "env": env_name, "algo": cfg.algo, "policy": cfg.policy if cfg.algo == "gisd" else None,
         "skills": skills, "skill_dim": agent.skill_dim, "seed": {"skills": skill_seed, "start": env_seed},
         "deterministic": True, "episode_steps": traj["xy"].shape[1] - 1,
-        **coverage_metrics(traj["xy"], region), "coverage_region": list(region) if region is not None else None,
+        **coverage_metrics(traj["xy"], region, declared(env_name, "dead_ends")), "coverage_region": list(region) if region is not None else None,
         "files": {"skills": "skills.png", "phi": "phi.png"},
     }
     plots.plot_skills(traj["xy"], z, out / "skills.png", title=f"{what}: {result['coverage']} cells", region=region,
@@ -227,5 +229,10 @@ def orbit_summary(o: dict) -> dict:
 
 
 def method_name(cfg: Config) -> str:
-    """`metra`, or `gisd-<policy>` (equivariant, partial or plain SAC)."""
-    return cfg.algo if cfg.algo != "gisd" else f"gisd-{cfg.policy}"
+    """`metra`, or `gisd-<policy>` (equivariant, partial or plain SAC), with `[irreps]` when the skills' frequency
+    mask is not the one of the environment's GISD preset (e.g. `gisd-equivariant[trivial,rot1]`)."""
+    if cfg.algo != "gisd":
+        return cfg.algo
+    name = f"gisd-{cfg.policy}"
+    default = PRESETS.get(default_preset_for(cfg.env, "gisd") or "", {}).get("irreps")
+    return name if not cfg.irreps or cfg.irreps == default else f"{name}[{cfg.irreps}]"

@@ -295,14 +295,16 @@ class SeedNumbers:
     auc: float | None
     """Area under the coverage curve over the environment's common step range, over that range (cells)."""
     orbit: dict | None
+    dead_ends: float | None = None
+    """Dead ends the skills reach at the last evaluation, where the environment declares them (the maze)."""
 
 
 def seed_numbers(run: Path, auc_range: tuple[float, float] | None) -> SeedNumbers:
     x, y = metric_series(run, "coverage")
-    frac = final_value(run, "coverage_frac")
+    frac, dead_ends = final_value(run, "coverage_frac"), final_value(run, "dead_ends")
     auc = st.area_under_curve(x, y, *auc_range) if auc_range is not None and len(x) > 1 else None
     return SeedNumbers(run, read_config(run).seed, float(x[-1]) if len(x) else None, float(y[-1]) if len(y) else None,
-                       frac[1] if frac else None, auc, read_orbit(run))
+                       frac[1] if frac else None, auc, read_orbit(run), dead_ends[1] if dead_ends else None)
 
 
 def common_step_range(runs: list[Path]) -> tuple[float, float] | None:
@@ -366,6 +368,8 @@ def _coverage_table(numbers: dict[str, list[SeedNumbers]], refs: dict | None, au
     span = f"{auc_range[0]:,.0f}–{auc_range[1]:,.0f} steps" if auc_range else "no common range"
     head = ["method", "seeds", "env steps", "final coverage by seed (cells)", "mean [95 % CI]", "IQM [95 % CI]",
             f"AUC (cells, {span}) [95 % CI]", "coverage (% of region) [95 % CI]"]
+    dead_ends = any(n.dead_ends is not None for ns in numbers.values() for n in ns)
+    head += ["dead ends reached [95 % CI]"] if dead_ends else []
     rows = []
     for name, ns in numbers.items():
         done = [n for n in ns if n.final is not None]
@@ -374,12 +378,14 @@ def _coverage_table(numbers: dict[str, list[SeedNumbers]], refs: dict | None, au
                      ", ".join(f"s{n.seed}: {n.final:g}" for n in done) or "–",
                      _estimate([n.final for n in done]), _estimate([n.final for n in done], "iqm"),
                      _estimate([n.auc for n in ns]),
-                     _estimate([100 * n.frac for n in ns if n.frac is not None])])
+                     _estimate([100 * n.frac for n in ns if n.frac is not None])]
+                    + ([_estimate([n.dead_ends for n in ns if n.dead_ends is not None])] if dead_ends else []))
     for key, ref in (refs or {}).items():
         frac = ref.get("frac_mean")
         rows.append([f"*{REFERENCE_NAMES.get(key, key)} (reference)*", f"{REFERENCE_DRAWS} draws", "–", "–",
                      f"{_num(ref['mean'])} ± {_num(ref.get('std', 0.0), 2)} (std over draws)", "–", "–",
-                     _num(100 * frac) if frac is not None else "–"])
+                     _num(100 * frac) if frac is not None else "–"]
+                    + ([_num(ref["dead_ends_mean"]) if ref.get("dead_ends_mean") is not None else "–"] if dead_ends else []))
     return _table(head, rows)
 
 
@@ -425,6 +431,7 @@ def _symmetry_table(numbers: dict[str, list[SeedNumbers]]) -> list[str]:
 
 
 COMPARED = {"final coverage (cells)": lambda n: n.final, "AUC (cells)": lambda n: n.auc,
+            "dead ends reached": lambda n: n.dead_ends,
             "skill-set asymmetry, cells": lambda n: (n.orbit or {}).get("set_asymmetry_cells"),
             "skill-set asymmetry, trajectories": lambda n: (n.orbit or {}).get("set_asymmetry_trajectories")}
 """The measures on which each GISD method is tested against METRA."""
@@ -527,14 +534,14 @@ def _seeds_csv(numbers: dict[str, list[SeedNumbers]], levels: list[float], root:
     """One row per run: the per-seed numbers behind every table, for analyses of one's own."""
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["method", "run", "seed", "env_steps", "coverage", "coverage_frac", "auc", "orbit_error",
+    w.writerow(["method", "run", "seed", "env_steps", "coverage", "coverage_frac", "dead_ends", "auc", "orbit_error",
                 "set_asymmetry_cells", "set_asymmetry_trajectories"] + [f"steps_to_{lv:.4g}" for lv in levels])
     for name, ns in numbers.items():
         for n in ns:
             o = n.orbit or {}
             x, y = metric_series(n.run, "coverage")
             w.writerow([name, _relative(n.run, root), n.seed] + ["" if v is None else v for v in (
-                n.final_steps, n.final, n.frac, n.auc, o.get("orbit_error"), o.get("set_asymmetry_cells"),
+                n.final_steps, n.final, n.frac, n.dead_ends, n.auc, o.get("orbit_error"), o.get("set_asymmetry_cells"),
                 o.get("set_asymmetry_trajectories"), *(st.steps_to_reach(x, y, lv) for lv in levels))])
     atomic_write_text(path, buf.getvalue())
 

@@ -42,7 +42,7 @@ from gisd.agents.skill_discovery import NonFiniteError, SkillAgent, check_finite
 from gisd.envs import ENVS, declared, env_id
 from gisd.envs.vector import make_vector
 from gisd.errors import UserError
-from gisd.evaluation.coverage import coverage, evaluation_skill_seed, region_coverage
+from gisd.evaluation.coverage import coverage, dead_ends_reached, evaluation_skill_seed, region_coverage
 from gisd.groups import FourierSpace
 from gisd.runs.lock import hold
 from gisd.training import checkpoint as ckpt
@@ -50,7 +50,7 @@ from gisd.training import provenance
 from gisd.training.buffer import EpisodeReplayBuffer
 from gisd.training.config import Config
 
-METRIC_FIELDS = ["epoch", "env_steps", "coverage", "coverage_frac", "sps", "wall_time", "loss/phi", "loss/dual",
+METRIC_FIELDS = ["epoch", "env_steps", "coverage", "coverage_frac", "dead_ends", "sps", "wall_time", "loss/phi", "loss/dual",
                  "loss/critic", "loss/actor", "loss/alpha", "reward", "dual_lam", "alpha", "phi_step", "entropy"]
 
 
@@ -307,6 +307,7 @@ class Trainer:
                                           terminal_last_step=cfg.terminal_last_step)
         self.coverage_region = declared(cfg.env, "coverage_region")
         self.walls = declared(cfg.env, "walls")
+        self.dead_ends = declared(cfg.env, "dead_ends")
         self.metrics = MetricsLog(self.out / "metrics.csv")
         self.epoch, self.env_steps, self.wall_time = 0, 0, 0.0
         self.resumed_from: Path | None = None
@@ -454,7 +455,8 @@ class Trainer:
         z = self.evaluation_skills()
         xy = self.rollout(z, seed=20_000 + self.cfg.seed)
         region = self.coverage_region
-        out = {"coverage": coverage(xy), "coverage_frac": region_coverage(xy, region) if region is not None else None}
+        out = {"coverage": coverage(xy), "coverage_frac": region_coverage(xy, region) if region is not None else None,
+               "dead_ends": dead_ends_reached(xy, self.dead_ends) if self.dead_ends is not None else None}
         from gisd.evaluation.plots import plot_skills
 
         with writing(self.out / "skills.png"):
