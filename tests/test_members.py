@@ -112,7 +112,7 @@ def test_the_twin_critic_is_bitwise_the_two_critics_it_was_built_from(policy):
     assert q.shape == (2, 64) and not torch.equal(q[0], q[1])  # two critics, not one twice
     assert torch.equal(q[0], q1(obs, z, a)) and torch.equal(q[1], q2(obs, z, a))
     y = torch.randn(64, generator=g)
-    agent.critic.td_loss(obs, z, a, y).backward()
+    agent.critic.td_loss(obs, z, a, y).sum().backward()  # each member's loss
     (q1.td_loss(obs, z, a, y) + q2.td_loss(obs, z, a, y)).backward()
     for (name, p), p1, p2 in zip(agent.critic.named_parameters(), q1.parameters(), q2.parameters()):
         assert torch.equal(p.grad[0], p1.grad[0]) and torch.equal(p.grad[1], p2.grad[0]), name

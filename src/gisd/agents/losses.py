@@ -1,4 +1,7 @@
-"""The losses of METRA / GISD and of SAC, as plain functions of tensors (testable one by one)."""
+"""The losses of METRA / GISD and of SAC, as plain functions of tensors (testable one by one).
+
+Expectations are means over the last axis, the batch: a batch (B,) gives a scalar, a seed-batched one (S, B)
+one loss per seed, with λ and α of shape (S, 1)."""
 
 from __future__ import annotations
 
@@ -19,12 +22,12 @@ def constraint_penalty(phi_s: torch.Tensor, phi_next: torch.Tensor, slack: float
 
 def phi_loss(reward: torch.Tensor, penalty: torch.Tensor, dual_lam: torch.Tensor) -> torch.Tensor:
     # J_φ = E[r + λ · min(ε, 1 − ‖Δφ‖²)], maximised with λ held fixed
-    return -(reward + dual_lam.detach() * penalty).mean()
+    return -(reward + dual_lam.detach() * penalty).mean(-1)
 
 
 def dual_loss(log_dual_lam: torch.Tensor, penalty: torch.Tensor) -> torch.Tensor:
     # J_λ = log λ · E[min(ε, 1 − ‖Δφ‖²)], minimised: λ grows while the constraint is violated (penalty < 0)
-    return log_dual_lam * penalty.detach().mean()
+    return log_dual_lam * penalty.detach().mean(-1)
 
 
 def bellman_target(reward: torch.Tensor, next_q: torch.Tensor, next_log_prob: torch.Tensor, alpha: torch.Tensor,
@@ -36,12 +39,12 @@ def bellman_target(reward: torch.Tensor, next_q: torch.Tensor, next_log_prob: to
 
 def actor_loss(q: torch.Tensor, log_prob: torch.Tensor, alpha: torch.Tensor) -> torch.Tensor:
     # J_π = E[α log π(a | s) − min_i Q_i(s, a)],  a ~ π(· | s)
-    return (alpha.detach() * log_prob - q).mean()
+    return (alpha.detach() * log_prob - q).mean(-1)
 
 
 def alpha_loss(log_alpha: torch.Tensor, log_prob: torch.Tensor, target_entropy: float) -> torch.Tensor:
     # J_α = −E[log α · (log π(a | s) + H̄)]: α grows while the entropy is below its target H̄
-    return -(log_alpha * (log_prob.detach() + target_entropy)).mean()
+    return -(log_alpha * (log_prob.detach() + target_entropy)).mean(-1)
 
 
 @torch.no_grad()

@@ -216,13 +216,11 @@ class GroupAverage(nn.Module):
             self.register_buffer("m_out", out)
 
     def forward(self, f, x):
-        """x is (B, d); f may be a network of E members, whose (E, ·, out) outputs are averaged member by member."""
-        if x.dim() != 2:
-            raise ValueError(f"GroupAverage takes inputs (B, d), got {tuple(x.shape)}")
-        G, B = self.m_in.shape[0], x.shape[0]
+        """x is (B, d), or (E, B, d) for a network f of E members; f's outputs (·, G·B, out) are averaged over G."""
+        G, B, d = self.m_in.shape[0], x.shape[-2], x.shape[-1]
         with no_autocast(x.device.type):  # the group action is exact; only f may compute in lower precision
-            gx = torch.einsum("gij,bj->gbi", self.m_in, x.to(self.m_in.dtype))
-        fx = f(gx.reshape(-1, x.shape[-1])).unflatten(-2, (G, B))
+            gx = torch.einsum("gij,...bj->...gbi", self.m_in, x.to(self.m_in.dtype))
+        fx = f(gx.reshape(*x.shape[:-2], G * B, d)).unflatten(-2, (G, B))
         if not self.invariant:  # ρ(g)⁻¹ = ρ(g)ᵀ
             with no_autocast(x.device.type):
                 fx = torch.einsum("gji,...gbj->...gbi", self.m_out, fx.to(self.m_out.dtype))
@@ -269,19 +267,9 @@ class PartialActor(PlainActor):
 
 
 # ------------------------------------------------------------------ critics
-def member_sum(per_member, x: torch.Tensor) -> torch.Tensor:
-    """Σ_e per_member(x[e]) over the members of x (E, B, ·), or per_member(x) for a single network's (B, ·).
-
-    Each member's mean is the reduction a network alone computes (a mean over a row of a 2-D tensor need not
-    round as a 1-D mean does), so that twin critics in one network train bit for bit as two networks."""
-    if x.dim() == 1:
-        return per_member(x)
-    return sum(per_member(x[e]) for e in range(x.shape[0]))
-
-
 def td_error(q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """½ E[(Q − y)²] of each member of Q (E, B), summed over the members; Q (B,) is a single critic."""
-    return member_sum(lambda qe: 0.5 * ((qe - target) ** 2).mean(), q)
+    """½ E[(Q − y)²] of each member: (E,) for Q (E, B) against y (E, B) or (B,); a scalar for a single critic's (B,)."""
+    return 0.5 * ((q - target) ** 2).mean(-1)
 
 
 class PlainCritic(nn.Module):
@@ -337,15 +325,16 @@ class PartialCritic(nn.Module):
         return self.free(x)
 
     def td_loss(self, x, target):
-        # every term per member (the last axis is the batch), summed over the members
+        # every term per member (the last axis is the batch)
         q_free = self.free(x)
-        free_err = ((q_free - target) ** 2).mean(-1, keepdim=True)
+        free_err = ((q_free - target) ** 2).mean(-1)
         with torch.no_grad():
             d2 = (q_free - self.average(self.free.net, x).squeeze(-1)) ** 2
-            lam_target = gate_target(d2, self.tolerance * target.var() + free_err)
+            noise = self.tolerance * target.var(-1) + free_err
+            lam_target = gate_target(d2, noise.unsqueeze(-1) if noise.dim() else noise)
         with no_autocast(x.device.type):  # (autocast refuses binary cross-entropy)
-            gate_loss = nn.functional.binary_cross_entropy(self.gate(x), lam_target, reduction="none").mean(-1).sum()
-        return self.invariant.td_loss(x, target) + 0.5 * free_err.sum() + gate_loss
+            gate_loss = nn.functional.binary_cross_entropy(self.gate(x), lam_target, reduction="none").mean(-1)
+        return self.invariant.td_loss(x, target) + 0.5 * free_err + gate_loss
 
 
 def member_cat(parts: list[torch.Tensor]) -> torch.Tensor:
@@ -379,6 +368,17 @@ def twin_critic(make) -> nn.Module:
     return type(first)(trunk, stack_members([c.head for c in critics]))
 
 
+def first_twin_gate(critic: "SkillCritic"):
+    """PE-SAC's actor gate λ_π(x, a): the gate of each run's first twin, as two separate critics had it.
+    x is the actor's input (B, ·), or (S, B, ·) for the seeds of `critic.seeds`."""
+
+    def gate(x, a):
+        lam = critic.head.gate(critic.to_twins(torch.cat([x, a], dim=-1)))  # (2, B) or (2S, B)
+        return lam[0] if critic.seeds is None else lam[::2]
+
+    return gate
+
+
 def split_twin(critic: nn.Module) -> list[nn.Module]:
     """The two members of a `twin_critic` as the two critics alone (copies): what it would be without members."""
     trunk = critic.trunk
@@ -404,20 +404,29 @@ class SkillActor(nn.Module):
 
 
 class SkillCritic(nn.Module):
-    """Q(s, z, a) over an observation trunk."""
+    """Q(s, z, a) over an observation trunk.
+
+    `seeds` is None for one run's twin critics, or S for the 2S members of S seeds (`gisd.agents.seeds`): their
+    inputs (S, B, ·) and targets (S, B) are then repeated for each seed's twins, member 2s + i reading seed s."""
+
+    seeds: int | None = None
 
     def __init__(self, trunk: Trunk, head: nn.Module):
         super().__init__()
         self.trunk, self.head = trunk, head
 
+    def to_twins(self, x: torch.Tensor) -> torch.Tensor:
+        return x if self.seeds is None else x.repeat_interleave(2, dim=0)
+
     def inputs(self, obs, z, a):
-        return member_cat([self.trunk(obs), z, a])
+        return self.to_twins(member_cat([self.trunk(obs), z, a]))
 
     def forward(self, obs, z, a):
         return self.head(self.inputs(obs, z, a))
 
     def td_loss(self, obs, z, a, target):
-        return self.head.td_loss(self.inputs(obs, z, a), target)
+        """½ E[(Q_e − y)²] of each member e (PE-SAC: its whole critic loss), (2,) or (2S,) for seed-batched runs."""
+        return self.head.td_loss(self.inputs(obs, z, a), self.to_twins(target))
 
     def free_value(self, obs, z, a):
         """The unconstrained critic that an actor's extra policies are trained against (PE-SAC)."""
@@ -461,6 +470,5 @@ def build_networks(*, obs_shape, action_dim: int, skill_dim: int, hidden, algo: 
     if policy == "partial" and gisd:
         if len(obs_shape) != 1:
             raise ValueError("PE-SAC (policy 'partial') needs vector observations: its actor reads the critic's gate")
-        # the first twin's gate, as two separate critics had it
-        pi.head.follow(lambda x, a: q.head.gate(torch.cat([x, a], dim=-1))[0])
+        pi.head.follow(first_twin_gate(q))
     return phi, pi, q

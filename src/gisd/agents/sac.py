@@ -76,6 +76,8 @@ class Learner(torch.nn.Module):
                 group.update(kernel)
 
     def _step(self, name: str, loss: torch.Tensor) -> None:
+        # a seed-batched loss is one per seed; their sum gives each seed's disjoint parameters its own gradient
+        loss = loss.sum() if loss.dim() else loss
         opt = self.optimizers[name]
         opt.zero_grad(set_to_none=True)
         with no_autocast(loss.device.type):  # the backward pass follows the forward's dtypes, never autocast's
@@ -85,18 +87,55 @@ class Learner(torch.nn.Module):
 
 class SoftActorCritic(Learner):
     """The SAC half of a learner. Subclasses add their optimisers with `sac_optimizers` and may train
-    further policies beside the actor (`extra_actor_loss`)."""
+    further policies beside the actor (`extra_actor_loss`).
 
-    def __init__(self, actor, critic, *, discount: float, tau: float, alpha_init: float, target_entropy: float):
+    :param seeds: None for one run; S for S independent runs trained in one batched step (`gisd.agents.seeds`):
+        every network has S members (the critic 2S, seed s's twins at 2s and 2s + 1), inputs carry a leading seed
+        axis (S, B, ·), α is (S,), and each seed's noise comes from its own generator in `generators`.
+    """
+
+    def __init__(self, actor, critic, *, discount: float, tau: float, alpha_init: float, target_entropy: float,
+                 seeds: int | None = None):
         super().__init__()
-        if members_of(critic) != 2:
-            raise ValueError(f"SAC needs twin critics, one network of 2 members (twin_critic); got {members_of(critic)}")
+        twins = 2 * (seeds or 1)
+        if members_of(critic) != twins:
+            raise ValueError(f"SAC needs twin critics, one network of {twins} members (twin_critic); got {members_of(critic)}")
         self.actor, self.critic = actor, critic
         self.target = copy.deepcopy(critic)
         for p in self.target.parameters():
             p.requires_grad_(False)
-        self.log_alpha = torch.nn.Parameter(torch.tensor(float(np.log(alpha_init))))
+        self.seeds = seeds
+        self.generators: list[torch.Generator] | None = None
+        shape = () if seeds is None else (seeds,)
+        self.log_alpha = torch.nn.Parameter(torch.full(shape, float(np.log(alpha_init))))
         self.discount, self.tau, self.target_entropy = discount, tau, target_entropy
+
+    # ---------------------------------------------------------------- the seed axis
+    def per_seed(self, t: torch.Tensor) -> torch.Tensor:
+        """A per-seed scalar (S,) as (S, 1), to broadcast over the batch; unchanged for one run."""
+        return t if self.seeds is None else t.unsqueeze(-1)
+
+    def twin_min(self, q: torch.Tensor) -> torch.Tensor:
+        """min over each seed's twins: (2, B) -> (B,), or (2S, B) -> (S, B)."""
+        return q.amin(0) if self.seeds is None else q.unflatten(0, (self.seeds, 2)).amin(1)
+
+    def twin_sum(self, per_member: torch.Tensor) -> torch.Tensor:
+        """The sum of each seed's twins' losses: (2,) -> (), or (2S,) -> (S,)."""
+        return per_member.sum() if self.seeds is None else per_member.unflatten(0, (self.seeds, 2)).sum(1)
+
+    def noise(self, mean: torch.Tensor) -> torch.Tensor | None:
+        """ε for a reparameterised sample of the shape of `mean`: None (torch's global generator) unless
+        `generators` are set, one per seed, whose draws are stacked over the seed axis."""
+        if self.generators is None:
+            return None
+        if self.seeds is None:
+            (g,) = self.generators
+            return torch.randn(mean.shape, generator=g, device=mean.device, dtype=mean.dtype)
+        return torch.stack([torch.randn(mean.shape[1:], generator=g, device=mean.device, dtype=mean.dtype)
+                            for g in self.generators])
+
+    def sample(self, mean: torch.Tensor, log_std: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return tanh_gaussian_sample(mean, log_std, noise=self.noise(mean))
 
     def sac_optimizers(self, lr: float, device: torch.device) -> dict[str, torch.optim.Optimizer]:
         return {
@@ -106,7 +145,7 @@ class SoftActorCritic(Learner):
         }
 
     def min_q(self, *x_and_a):
-        return self.critic(*x_and_a).amin(0)
+        return self.twin_min(self.critic(*x_and_a))
 
     def extra_actor_loss(self, x: tuple, alpha: torch.Tensor) -> torch.Tensor | float:
         """Losses of further policies trained beside the actor, inside the actor step (critics frozen)."""
@@ -117,22 +156,23 @@ class SoftActorCritic(Learner):
         """One step of the critics, the actor, α and the targets on transitions (x, a, r, x′, d), d = 1 where
         x′ ends a stored path (no bootstrap); returns detached scalars for logging."""
         with torch.no_grad():
-            alpha = self.log_alpha.exp()
-            next_action, next_log_prob = tanh_gaussian_sample(*self.actor(*next_x))
-            next_q = self.target(*next_x, next_action).amin(0)
+            alpha_now = self.log_alpha.exp()
+            alpha = self.per_seed(alpha_now)
+            next_action, next_log_prob = self.sample(*self.actor(*next_x))
+            next_q = self.twin_min(self.target(*next_x, next_action))
             target = losses.bellman_target(reward, next_q, next_log_prob, alpha, self.discount, done)
-        critic_loss = self.critic.td_loss(*x, action, target)  # the sum of the two members' losses
+        critic_loss = self.twin_sum(self.critic.td_loss(*x, action, target))  # each seed: the sum of its twins' losses
         self._step("critic", critic_loss)
 
         # the critics only pass gradients to the action: their own weights need none here
         with frozen(self.critic):
-            new_action, log_prob = tanh_gaussian_sample(*self.actor(*x))
+            new_action, log_prob = self.sample(*self.actor(*x))
             actor_loss = losses.actor_loss(self.min_q(*x, new_action), log_prob, alpha) + self.extra_actor_loss(x, alpha)
             self._step("actor", actor_loss)
 
-        alpha_loss = losses.alpha_loss(self.log_alpha, log_prob, self.target_entropy)
+        alpha_loss = losses.alpha_loss(self.per_seed(self.log_alpha), log_prob, self.target_entropy)
         self._step("alpha", alpha_loss)
 
         losses.polyak_update(self.target, self.critic, self.tau)
         return {"loss/critic": critic_loss.detach(), "loss/actor": actor_loss.detach(), "loss/alpha": alpha_loss.detach(),
-                "alpha": alpha, "q": target.mean(), "entropy": -log_prob.mean().detach()}
+                "alpha": alpha_now, "q": target.mean(-1), "entropy": -log_prob.mean(-1).detach()}

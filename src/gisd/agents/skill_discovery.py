@@ -17,7 +17,6 @@ import torch
 
 from gisd.agents import losses
 from gisd.agents.sac import SoftActorCritic, make_adam
-from gisd.nn import tanh_gaussian_sample
 from gisd.nn.precision import no_autocast
 
 PRECISIONS = ("fp32", "bf16")
@@ -30,14 +29,14 @@ class NonFiniteError(RuntimeError):
 class SkillAgent(SoftActorCritic):
     def __init__(self, phi, actor, critic, *, action_dim: int, skill_dim: int, lr: float, discount: float,
                  tau: float, alpha_init: float, target_entropy: float, dual_lam_init: float, dual_slack: float,
-                 constraint: str, device: torch.device, precision: str = "fp32"):
+                 constraint: str, device: torch.device, precision: str = "fp32", seeds: int | None = None):
         super().__init__(actor, critic, discount=discount, tau=tau, alpha_init=alpha_init,
-                         target_entropy=target_entropy)
+                         target_entropy=target_entropy, seeds=seeds)
         if precision not in PRECISIONS:
             raise ValueError(f"unknown precision {precision!r}; valid: {', '.join(PRECISIONS)}")
         self.precision = precision
         self.phi = phi
-        self.log_dual_lam = torch.nn.Parameter(torch.tensor(float(np.log(dual_lam_init))))
+        self.log_dual_lam = torch.nn.Parameter(torch.full(() if seeds is None else (seeds,), float(np.log(dual_lam_init))))
         self.skill_dim, self.action_dim = skill_dim, action_dim
         self.dual_slack, self.constraint = dual_slack, constraint
         self.to(device)
@@ -85,7 +84,7 @@ class SkillAgent(SoftActorCritic):
         reward = losses.skill_reward(phi_s, phi_next, z)
         penalty = losses.constraint_penalty(phi_s, phi_next, self.dual_slack, self.constraint)
         dual_lam = self.log_dual_lam.exp()
-        phi_loss = losses.phi_loss(reward, penalty, dual_lam)
+        phi_loss = losses.phi_loss(reward, penalty, self.per_seed(dual_lam))
         self._step("phi", phi_loss)
 
         # 2. λ
@@ -98,8 +97,8 @@ class SkillAgent(SoftActorCritic):
         sac = self.sac_update((obs, z), action, r, (next_obs, z), batch.get("done"))
         sac.pop("q")
         return {
-            "loss/phi": phi_loss.detach(), "loss/dual": dual_loss.detach(), **sac, "reward": r.mean(),
-            "dual_lam": dual_lam.detach(), "phi_step": ((phi_next - phi_s) ** 2).sum(-1).sqrt().mean().detach(),
+            "loss/phi": phi_loss.detach(), "loss/dual": dual_loss.detach(), **sac, "reward": r.mean(-1),
+            "dual_lam": dual_lam.detach(), "phi_step": ((phi_next - phi_s) ** 2).sum(-1).sqrt().mean(-1).detach(),
         }
 
     def extra_actor_loss(self, x, alpha):
@@ -107,17 +106,18 @@ class SkillAgent(SoftActorCritic):
         obs, z = x
         loss = 0.0
         for m, s in self.actor.extra_policies(obs, z):
-            a_k, lp_k = tanh_gaussian_sample(m, s)
-            q_k = self.critic.free_value(obs, z, a_k).amin(0)
+            a_k, lp_k = self.sample(m, s)
+            q_k = self.twin_min(self.critic.free_value(obs, z, a_k))
             loss = loss + losses.actor_loss(q_k, lp_k, alpha)
         return loss
 
     def phi_pair(self, obs, next_obs):
         """φ(s), φ(s′) in one forward pass (one larger matmul), always in float32: their difference is the
         reward, and bf16 hidden activations would round away a step that is small against the state."""
-        with no_autocast(self.device.type):
-            both = self.phi(torch.cat([obs, next_obs]))
-        return both[: len(obs)], both[len(obs):]
+        with no_autocast(self.device.type):  # (the batch axis is -2: (B, ·), or (S, B, ·) for seed-batched runs)
+            both = self.phi(torch.cat([obs, next_obs], dim=-2))
+        n = obs.shape[-2]
+        return both[..., :n, :], both[..., n:, :]
 
 
 

@@ -28,12 +28,16 @@ def _tanh_gaussian_log_prob_of_u(u: torch.Tensor, mean: torch.Tensor, log_std: t
     return (gaussian - log_det).sum(-1)
 
 
-def tanh_gaussian_sample(mean: torch.Tensor, log_std: torch.Tensor, deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+def tanh_gaussian_sample(mean: torch.Tensor, log_std: torch.Tensor, deterministic: bool = False,
+                         noise: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """(a, log π(a)) for a = tanh(u), u = μ + σ ε (reparameterised), or u = μ when deterministic.
 
     log π(a) = Σ_i [log N(u_i; μ_i, σ_i²) - log(1 - tanh(u_i)²)], summed over the last axis.
+    ε ~ N(0, I) is drawn from torch's global generator unless given as `noise`.
     """
-    u = mean if deterministic else mean + torch.exp(log_std) * torch.randn_like(mean)
+    if noise is None and not deterministic:
+        noise = torch.randn_like(mean)
+    u = mean if deterministic else mean + torch.exp(log_std) * noise
     return torch.tanh(u), _tanh_gaussian_log_prob_of_u(u, mean, log_std)
 
 

@@ -1,0 +1,94 @@
+"""Many seeds of one configuration trained as one: every network's members are the seeds' networks.
+
+    batched = stack_agents([build(seed) for seed in seeds])      # S single-seed agents -> one of S seeds
+    batched.generators = [torch.Generator().manual_seed(s) for s in seeds]
+    metrics = batched.update(batch)                              # batch tensors (S, B, ·); metrics (S,)
+    seed_state(batched, template, s)                             # seed s's state as a single agent's
+
+φ, the actor and the target critics of seed s are member s of their networks (`gisd.nn.members`), its twin
+critics members 2s and 2s + 1 of the critic; λ and α are vectors over the seeds. One batched step computes
+every seed's losses, sums them (the seeds' parameters are disjoint, so each gets exactly the gradient of
+its own loss) and steps Adam, which is elementwise, once. Each seed's sampling noise comes from its own
+generator. A member computes what its network alone computes, so a batched step is S single steps.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from gisd.agents.networks import MemberTrunks, SkillCritic, first_twin_gate
+from gisd.agents.skill_discovery import SkillAgent
+from gisd.nn.members import stack_members
+
+
+def stack_agents(agents: list[SkillAgent]) -> SkillAgent:
+    """One agent of len(agents) seeds whose seed s is agents[s] (networks, λ, α and optimiser state)."""
+    if not agents:
+        raise ValueError("stack_agents needs at least one agent")
+    first = agents[0]
+    if any(isinstance(a.critic.trunk, MemberTrunks) for a in agents):
+        raise ValueError("seed batching needs vector observations: pixel encoders are not batched over seeds")
+    if any(a.seeds is not None for a in agents):
+        raise ValueError("stack_agents takes single-seed agents")
+    critic = SkillCritic(first.critic.trunk, stack_members([a.critic.head for a in agents]))
+    critic.seeds = len(agents)
+    opt = first.optimizers["phi"].param_groups[0]
+    batched = SkillAgent(
+        stack_members([a.phi for a in agents]), stack_members([a.actor for a in agents]), critic,
+        action_dim=first.action_dim, skill_dim=first.skill_dim, lr=opt["lr"], discount=first.discount, tau=first.tau,
+        alpha_init=1.0, target_entropy=first.target_entropy, dual_lam_init=1.0, dual_slack=first.dual_slack,
+        constraint=first.constraint, device=first.device, precision=first.precision, seeds=len(agents))
+    if hasattr(batched.actor.head, "follow"):  # PE-SAC: each seed's actor follows its own first twin's gate
+        batched.actor.head.follow(first_twin_gate(batched.critic))
+    batched.load_training_state(_stack_states([a.training_state() for a in agents], batched.training_state()))
+    return batched
+
+
+def seed_state(batched: SkillAgent, template: SkillAgent, s: int) -> dict:
+    """Seed s of a batched agent as the training state (`Learner.training_state`) of the single-seed `template`."""
+    S = batched.seeds
+    if S is None or not 0 <= s < S:
+        raise ValueError(f"seed index {s} of an agent of {S} seeds")
+    state, ones = batched.training_state(), template.training_state()
+    out = {"modules": {k: _member(state["modules"][k], one, S, s) for k, one in ones["modules"].items()}, "optimizers": {}}
+    for name, opt in state["optimizers"].items():
+        params = [p for g in template.optimizers[name].param_groups for p in g["params"]]
+        per_param = {i: {f: v.clone() if f == "step" else _member(v, params[i], S, s) for f, v in fields.items()}
+                     for i, fields in opt["state"].items()}
+        out["optimizers"][name] = {"state": per_param, "param_groups": ones["optimizers"][name]["param_groups"]}
+    return out
+
+
+# ---------------------------------------------------------------------------------------- state dicts
+def _member(t: torch.Tensor, one: torch.Tensor, S: int, s: int) -> torch.Tensor:
+    """Seed s's part of a batched tensor, shaped as `one`, the single agent's tensor."""
+    if t.shape == one.shape:  # shared (a normaliser's statistics, an equivariant layer's index tables), or S = 1
+        return t.clone()
+    if one.dim() == 0:  # λ, α
+        return t[s].clone()
+    k = one.shape[0]  # the members a seed holds: 1, or 2 for the twin critics
+    return t[s * k:(s + 1) * k].clone()
+
+
+def _combine(ts: list[torch.Tensor], like: torch.Tensor) -> torch.Tensor:
+    """The seeds' tensors as the batched one shaped as `like`: shared ones (equal shapes) once."""
+    if ts[0].shape == like.shape:
+        return ts[0].clone()
+    return _stack_members(ts)
+
+
+def _stack_states(states: list[dict], like: dict) -> dict:
+    """The single agents' training states as the batched agent's (`like` gives its shapes and param groups)."""
+    out = {"modules": {k: _combine([st["modules"][k] for st in states], t) for k, t in like["modules"].items()},
+           "optimizers": {}}
+    for name, opt in like["optimizers"].items():
+        per_param = {}
+        for i, first in states[0]["optimizers"][name]["state"].items():
+            fields = [st["optimizers"][name]["state"][i] for st in states]
+            per_param[i] = {f: v.clone() if f == "step" else _stack_members([fs[f] for fs in fields]) for f, v in first.items()}
+        out["optimizers"][name] = {"state": per_param, "param_groups": opt["param_groups"]}
+    return out
+
+
+def _stack_members(ts: list[torch.Tensor]) -> torch.Tensor:
+    return torch.stack(ts) if ts[0].dim() == 0 else torch.cat(ts)
