@@ -97,3 +97,121 @@ def test_stacking_refuses_what_it_cannot_batch():
         seed_state(batched, singles[0], 2)
     with pytest.raises(ValueError, match="at least one"):
         stack_agents([])
+
+
+# ---------------------------------------------------------------------------------------- seed-batched runs
+import csv  # noqa: E402
+
+from gisd.cli import main  # noqa: E402
+from gisd.training.seed_batch import SeedBatch, seed_folder  # noqa: E402
+from gisd.training.trainer import Trainer  # noqa: E402
+
+TIMING = ("sps", "wall_time")
+
+
+def tiny(name: str = "metra", **changes):
+    base, variant = VARIANTS[name]
+    # 4 epochs of 800 steps, updates from the third on, coverage evaluated after each
+    return preset(base).override(steps=3200, eval_every=1, grad_steps=10, hidden=(32, 32), partial_free_hidden=(16, 16),
+                                 threads=1, progress=False, **variant, **changes)
+
+
+def rows(folder):
+    with open(folder / "metrics.csv") as f:
+        return [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(f)]
+
+
+def train_alone(cfg, out, resume=False):
+    t = Trainer(cfg, out, resume=resume)
+    try:
+        t.train()
+    finally:
+        t.close()
+
+
+def cli(args, capsys):
+    capsys.readouterr()
+    try:
+        rc = main(args)
+    except SystemExit as exc:
+        rc = exc.code
+    return rc, *capsys.readouterr()
+
+
+@pytest.mark.parametrize("name", list(VARIANTS))
+def test_each_seed_of_a_batched_run_is_bitwise_the_seed_trained_alone(tmp_path, name):
+    cfg = tiny(name)
+    batch = SeedBatch(cfg, [3, 5], tmp_path / "batch")
+    try:
+        batch.train()
+    finally:
+        batch.close()
+    for s in (3, 5):
+        train_alone(cfg.override(seed=s), tmp_path / f"alone{s}")
+        got, want = rows(seed_folder(tmp_path / "batch", s)), rows(tmp_path / f"alone{s}")
+        assert len(got) == 5 and got == want, s  # the epoch-0 row and four epochs, every digit
+        assert want[-1]["loss/critic"]  # the seed was updated, not only collected
+
+
+def test_a_seed_of_a_batched_run_resumes_alone_on_its_own_stream(tmp_path):
+    cfg = tiny()
+    batch = SeedBatch(cfg.override(steps=2400), [0, 1], tmp_path / "batch")
+    try:
+        batch.train()
+    finally:
+        batch.close()
+    train_alone(cfg.override(seed=1), seed_folder(tmp_path / "batch", 1), resume=True)
+    train_alone(cfg.override(seed=1), tmp_path / "alone")
+    assert rows(seed_folder(tmp_path / "batch", 1)) == rows(tmp_path / "alone")
+
+
+def test_a_seed_that_turns_non_finite_stops_alone_and_the_others_finish(tmp_path, capsys, monkeypatch):
+    from gisd.agents.skill_discovery import SkillAgent
+
+    update, calls = SkillAgent.update, []
+
+    def poison_seed_1(self, batch):
+        out = update(self, batch)
+        calls.append(1)
+        if self.seeds and len(calls) == 15:  # in the second epoch of updates, epoch 3
+            with torch.no_grad():
+                self.critic.head.net[0].weight[2].fill_(float("nan"))  # member 2: seed 1's first twin
+        return out
+
+    monkeypatch.setattr(SkillAgent, "update", poison_seed_1)
+    out = tmp_path / "batch"
+    rc, stdout, err = cli(["train", "--preset", "arena-metra", "--seeds", "0", "1", "--out", str(out), "--no-progress",
+                           "--set", "steps=4000", "grad_steps=10", "hidden=32,32", "threads=1", "checkpoint_every=1"], capsys)
+    assert rc == 1
+    assert "seed 1 stopped: non-finite" in err and "the other seeds go on" in err, err
+    assert "done: seed 0, 4,000 env steps" in stdout, stdout
+    assert [r["epoch"] for r in rows(out / "seed0")] == [str(e) for e in range(6)]
+    assert [r["epoch"] for r in rows(out / "seed1")] == [str(e) for e in range(3)]  # stopped in epoch 3
+    for path in (out / "seed1").glob("ckpt_*.pt"):
+        state = torch.load(path, weights_only=False)
+        assert all(torch.isfinite(t).all() for t in state["agent"]["modules"].values() if t.is_floating_point()), path
+
+
+def test_seed_sets_that_cannot_run_are_refused_before_any_work(tmp_path, capsys, monkeypatch):
+    base = ["train", "--preset", "arena-metra", "--no-progress", "--set", "steps=800", "threads=1"]
+    rc, _, err = cli(base + ["--seeds", "0", "1", "0", "--out", str(tmp_path / "a")], capsys)
+    assert rc == 2 and "--seeds lists 0 more than once" in err
+    rc, _, err = cli(base + ["--seed", "1", "--seeds", "0", "--out", str(tmp_path / "a")], capsys)
+    assert rc == 2 and "not allowed with argument --seed" in err
+    assert not (tmp_path / "a").exists()
+    # memory for one buffer, not for four
+    import gisd.training.buffer as buffer
+
+    one = Trainer(tiny(), tmp_path / "probe")
+    need = one.buffer.nbytes
+    one.close()
+    monkeypatch.setattr(buffer, "available_memory_bytes", lambda: int(2 * need))
+    rc, _, err = cli(base + ["--seeds", "0", "1", "2", "3", "--out", str(tmp_path / "m")], capsys)
+    assert rc == 2 and "4 replay buffers" in err and "(one per seed)" in err, err
+    monkeypatch.undo()
+    # a resume with another seed set
+    assert cli(base + ["--seeds", "0", "1", "--out", str(tmp_path / "r")], capsys)[0] == 0
+    rc, _, err = cli(base + ["--seeds", "0", "2", "--resume", "--out", str(tmp_path / "r")], capsys)
+    assert rc == 2 and "holds the seeds [0, 1]; --seeds gave [0, 2]" in err, err
+    rc, _, err = cli(base + ["--seeds", "0", "--resume", "--out", str(tmp_path / "r" / "seed0")], capsys)
+    assert rc == 2 and "is a single run, not a folder of seeds" in err, err

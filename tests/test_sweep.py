@@ -81,6 +81,29 @@ def test_two_seeds_train_in_their_own_worker_processes_and_average_to_mean_and_s
     assert (tmp_path / "coverage.png").stat().st_size > 0
 
 
+def test_batched_seeds_make_the_runs_a_sweep_of_single_runs_makes(tmp_path, capsys):
+    """--batch-seeds 2 over three seeds: one process trains seeds 0 and 1 together, another seed 2 alone; every
+    run folder holds the metrics of the unbatched sweep, digit for digit, and running it again touches none."""
+    timing = ("sps", "wall_time")
+    rows = lambda run: [{k: v for k, v in r.items() if k not in timing} for r in metric_rows(run)]  # noqa: E731
+    batched, single = tmp_path / "batched", tmp_path / "single"
+    assert main(sweep_args(batched, ("metra",), (0, 1, 2), "--workers", "2", "--batch-seeds", "2", *TINY)) == 0
+    assert "started  arena-metra-seeds0+1" in capsys.readouterr().out
+    assert main(sweep_args(single, ("metra",), (0, 1, 2), "--workers", "2", *TINY)) == 0
+    for seed in (0, 1, 2):
+        run = f"arena-metra-seed{seed}"
+        assert_finished(batched / run, 1600)
+        assert rows(batched / run) == rows(single / run), run
+    assert worker_pids(batched / "arena-metra-seed0") == []  # the batch logs into its first run's train.log
+    assert "one seed batch" in (batched / "arena-metra-seed0" / "train.log").read_text()
+    before = snapshot(batched)
+    capsys.readouterr()
+    assert main(sweep_args(batched, ("metra",), (0, 1, 2), "--batch-seeds", "2", *TINY)) == 0
+    assert "3 finished before, 0 to train" in capsys.readouterr().out
+    assert {k: v for k, v in snapshot(batched).items() if not str(k).startswith("coverage")} == \
+        {k: v for k, v in before.items() if not str(k).startswith("coverage")}
+
+
 def test_a_failing_run_is_reported_while_the_others_finish(tmp_path, capsys):
     # GISD on the arena's C4 has no `flip` irrep; METRA has no frequency mask and trains
     assert main(sweep_args(tmp_path, ("metra", "gisd"), (0,), *TINY, "irreps=flip")) == 1

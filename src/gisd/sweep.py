@@ -16,6 +16,10 @@ after it had logged past its first checkpoint, is refused rather than started ov
 loses a run's results. A failed run does not stop the others: it is reported at the end, with its error
 line, and its full traceback is in its `train.log`.
 
+With `batch_seeds` S > 1, the runs of one method, which differ only by seed, train S at a time in one
+process (`gisd.training.seed_batch`): one worker, S ordinary run folders, one batched update step. A group
+whose runs stand at different epochs (one resumed further than another) trains them one by one.
+
 The curves are those of the paper's coverage figure: coverage (cells) against environment steps, mean ±
 standard error over seeds, one curve per method, in OUT/coverage.png and OUT/coverage.csv.
 """
@@ -57,6 +61,43 @@ class RunSpec:
     config: dict
     threads: int = 1
     """Cores of the run: its torch threads, and the cores a local worker is pinned to."""
+
+
+@dataclass(frozen=True)
+class SeedGroup:
+    """Runs of a sweep that differ only by seed, trained together in one process (`gisd.training.seed_batch`)."""
+
+    name: str
+    specs: tuple[RunSpec, ...]
+
+    @property
+    def threads(self) -> int:
+        return self.specs[0].threads
+
+    @property
+    def folder(self) -> str:
+        return self.specs[0].folder
+
+
+def group_by_seed(specs: list[RunSpec], size: int) -> list:
+    """The specs, with those that differ only by seed gathered into `SeedGroup`s of at most `size` (1: none)."""
+    if size <= 1:
+        return list(specs)
+    by_config: dict[str, list[RunSpec]] = {}
+    for spec in specs:
+        key = json.dumps({k: v for k, v in spec.config.items() if k != "seed"}, sort_keys=True)
+        by_config.setdefault(key, []).append(spec)
+    items = []
+    for same in by_config.values():
+        for i in range(0, len(same), size):
+            chunk = tuple(same[i:i + size])
+            items.append(chunk[0] if len(chunk) == 1 else
+                         SeedGroup(f"{chunk[0].name.rsplit('-seed', 1)[0]}-seeds{'+'.join(str(s.config['seed']) for s in chunk)}", chunk))
+    return items
+
+
+def names(item) -> list[str]:
+    return [s.name for s in item.specs] if isinstance(item, SeedGroup) else [item.name]
 
 
 @dataclass
@@ -199,7 +240,6 @@ def run_one(spec: RunSpec) -> RunResult:
 def _train(spec: RunSpec, t0: float) -> RunResult:
     import torch
 
-    from gisd.training.checkpoint import atomic_write_text
     from gisd.training.config import Config
     from gisd.training.trainer import Trainer
 
@@ -224,11 +264,99 @@ def _train(spec: RunSpec, t0: float) -> RunResult:
         print(f"stopped at {trainer.env_steps:,} env steps; the sweep resumes it", flush=True)
         return RunResult(spec.name, "stopped", error=f"stopped at {trainer.env_steps:,} env steps",
                          env_steps=trainer.env_steps, seconds=time.monotonic() - t0)
-    marker = {"env_steps": trainer.env_steps, "epoch": trainer.epoch, "steps": cfg.steps,
+    _mark_done(folder, trainer)
+    return _summary(spec, "done", t0)
+
+
+def _mark_done(folder: Path, trainer) -> None:
+    from gisd.training.checkpoint import atomic_write_text
+
+    marker = {"env_steps": trainer.env_steps, "epoch": trainer.epoch, "steps": trainer.cfg.steps,
               "coverage": _final_coverage(folder), "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
     atomic_write_text(folder / DONE, json.dumps(marker, indent=2) + "\n")
-    print(f"finished: {trainer.env_steps:,} env steps, coverage {marker['coverage']}", flush=True)
-    return _summary(spec, "done", t0)
+    print(f"finished {folder.name}: {trainer.env_steps:,} env steps, coverage {marker['coverage']}", flush=True)
+
+
+# ------------------------------------------------------------------ seeds of one method, in one process
+def run_item(item) -> list[RunResult]:
+    """A run (`run_one`) or a group of seeds (`run_group`) trained in this process; never raises."""
+    return run_group(item) if isinstance(item, SeedGroup) else [run_one(item)]
+
+
+def run_group(group: SeedGroup) -> list[RunResult]:
+    """Train a group's unfinished runs as one seed batch (one by one where they stand at different epochs)."""
+    from contextlib import ExitStack
+
+    t0 = time.monotonic()
+    _limit_threads(group.threads)
+    results: dict[str, RunResult] = {}
+    todo = []
+    for spec in group.specs:
+        try:
+            state = run_state(spec)
+        except UserError as exc:
+            results[spec.name] = RunResult(spec.name, "failed", error=_one_line(exc))
+            continue
+        if state == "finished":
+            results[spec.name] = _summary(spec, "finished", t0)
+        else:
+            todo.append(spec)
+    if len(todo) == 1:
+        results[todo[0].name] = run_one(todo[0])
+    elif todo:
+        try:
+            for spec in todo:
+                Path(spec.folder).mkdir(parents=True, exist_ok=True)
+            with ExitStack() as stack:
+                for spec in todo:
+                    stack.enter_context(hold(Path(spec.folder), "sweep run"))
+                stack.enter_context(_output_to(Path(todo[0].folder) / LOG))
+                results.update(_train_group(todo, t0))
+        except UserError as exc:
+            results.update({s.name: RunResult(s.name, "failed", error=_one_line(exc)) for s in todo if s.name not in results})
+        except KeyboardInterrupt:
+            results.update({s.name: RunResult(s.name, "stopped", error="interrupted") for s in todo if s.name not in results})
+        except Exception as exc:
+            results.update({s.name: RunResult(s.name, "failed", error=_one_line(exc)) for s in todo if s.name not in results})
+    return [results[s.name] for s in group.specs]
+
+
+def _train_group(specs: list[RunSpec], t0: float) -> dict[str, RunResult]:
+    from gisd.training.config import Config
+    from gisd.training.seed_batch import SeedBatch
+
+    cfg = Config.from_dict(specs[0].config)
+    seeds = [s.config["seed"] for s in specs]
+    print(f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} {', '.join(s.name for s in specs)}: one seed batch, {cfg.algo} on "
+          f"{cfg.env}, {cfg.steps:,} env steps, pid {os.getpid()}", flush=True)
+    for spec in specs[1:]:
+        with suppress(OSError), open(Path(spec.folder) / LOG, "a") as log:
+            log.write(f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} trained in a seed batch: see {Path(specs[0].folder) / LOG}\n")
+    try:
+        batch = SeedBatch(cfg, seeds, folders=[Path(s.folder) for s in specs], resume=True)
+    except UserError as exc:
+        if "different epochs" not in str(exc):
+            raise
+        print(f"{exc}: training them one by one", flush=True)
+        return {s.name: _train(s, t0) for s in specs}
+    try:
+        batch.train()
+    except BaseException:
+        traceback.print_exc()
+        raise
+    finally:
+        batch.close()
+    out = {}
+    for spec, run in zip(specs, batch.runs):
+        if run.cfg.seed in batch.failed:
+            out[spec.name] = RunResult(spec.name, "failed", error=batch.failed[run.cfg.seed], seconds=time.monotonic() - t0)
+        elif run.env_steps < cfg.steps:
+            out[spec.name] = RunResult(spec.name, "stopped", error=f"stopped at {run.env_steps:,} env steps",
+                                       env_steps=run.env_steps, seconds=time.monotonic() - t0)
+        else:
+            _mark_done(Path(spec.folder), run)
+            out[spec.name] = _summary(spec, "done", t0)
+    return out
 
 
 def _limit_threads(n: int) -> None:
@@ -279,7 +407,7 @@ Report = Callable[[str], None]
 
 
 def run_sweep(specs: list[RunSpec], *, workers: int | None = None, ray_address: str | None = None,
-              report: Report = print) -> list[RunResult]:
+              report: Report = print, batch_seeds: int = 1) -> list[RunResult]:
     """Train every run that is not finished, `workers` at a time; results in the order of `specs`.
 
     Locally (no `ray_address`) `workers` defaults to the usable cores divided by the threads per run.
@@ -307,7 +435,7 @@ def run_sweep(specs: list[RunSpec], *, workers: int | None = None, ray_address: 
            f"{f' ({resuming} resuming)' if resuming else ''} on {where}")
     if todo:
         run = _run_ray if ray_address else _run_local
-        for result in run(todo, workers, ray_address, report):
+        for result in run(group_by_seed(todo, batch_seeds), workers, ray_address, report):
             results[result.name] = result
     return [results[s.name] for s in specs]
 
@@ -324,14 +452,15 @@ def _usable_cores() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
-def _worker(spec: RunSpec, cores: list[int] | None, conn) -> None:
+def _worker(item, cores: list[int] | None, conn) -> None:
     if cores:  # the run's own cores: MuJoCo's and torch's threads stay off the other runs'
         os.sched_setaffinity(0, cores)
-    conn.send(run_one(spec))
+    conn.send(run_item(item))
     conn.close()
 
 
-def _run_local(specs: list[RunSpec], workers: int | None, _address, report: Report) -> list[RunResult]:
+def _run_local(specs: list, workers: int | None, _address, report: Report) -> list[RunResult]:
+    """Train the items (`RunSpec`s and `SeedGroup`s) `workers` at a time, each in a spawned process."""
     import multiprocessing as mp
     from multiprocessing.connection import wait
 
@@ -356,19 +485,21 @@ def _run_local(specs: list[RunSpec], workers: int | None, _address, report: Repo
     def reap(sentinel, killed: bool = False) -> None:
         p, recv, spec, slot = running.pop(sentinel)
         try:
-            result = recv.recv() if recv.poll() else None
+            got = recv.recv() if recv.poll() else None
         except (EOFError, OSError):
-            result = None
+            got = None
         recv.close()
         p.join()
         free.append(slot)
-        if result is None and killed:
-            result = RunResult(spec.name, "stopped", error="killed")
-        elif result is None:
+        if got is None and killed:
+            got = [RunResult(name, "stopped", error="killed") for name in names(spec)]
+        elif got is None:
             how = f"signal {-p.exitcode}" if p.exitcode and p.exitcode < 0 else f"exit code {p.exitcode}"
-            result = RunResult(spec.name, "failed", error=f"its worker process died ({how}); see {Path(spec.folder) / LOG}")
-        report(_line(result))
-        results.append(result)
+            got = [RunResult(name, "failed", error=f"its worker process died ({how}); see {Path(spec.folder) / LOG}")
+                   for name in names(spec)]
+        for result in got:
+            report(_line(result))
+        results.extend(got)
 
     try:
         while pending or running:
@@ -392,7 +523,7 @@ def _run_local(specs: list[RunSpec], workers: int | None, _address, report: Repo
                 p.kill()
             for sentinel in list(running):
                 reap(sentinel, killed=True)
-    return results + [RunResult(spec.name, "stopped", error="not started") for spec in pending]
+    return results + [RunResult(name, "stopped", error="not started") for spec in pending for name in names(spec)]
 
 
 # ------------------------------------------------------------------ Ray
@@ -460,7 +591,7 @@ def _run_ray(specs: list[RunSpec], workers: int | None, address: str, report: Re
     try:
         # a fresh worker process per run (max_calls=1), as locally; a crashed one is reported, not retried:
         # running the sweep again resumes it from its checkpoint
-        task = ray.remote(max_calls=1, max_retries=0)(run_one)
+        task = ray.remote(max_calls=1, max_retries=0)(run_item)
         report(f"  {ray.cluster_resources().get('CPU', 0):g} CPUs in the cluster, {max(s.threads for s in specs)} per run")
         pending, running = list(specs), {}
         try:
@@ -472,17 +603,18 @@ def _run_ray(specs: list[RunSpec], workers: int | None, address: str, report: Re
                 for ref in ready:
                     spec = running.pop(ref)
                     try:
-                        result = ray.get(ref)
+                        got = ray.get(ref)
                     except ray.exceptions.RayError as exc:
-                        result = RunResult(spec.name, "failed", error=_one_line(exc))
-                    report(_line(result))
-                    results.append(result)
+                        got = [RunResult(name, "failed", error=_one_line(exc)) for name in names(spec)]
+                    for result in got:
+                        report(_line(result))
+                    results.extend(got)
         except KeyboardInterrupt:
             report("interrupted: cancelling the Ray tasks (each run keeps its last checkpoint)")
             for ref, spec in running.items():
                 ray.cancel(ref)
-                results.append(RunResult(spec.name, "stopped", error="cancelled"))
-            results += [RunResult(spec.name, "stopped", error="not started") for spec in pending]
+                results += [RunResult(name, "stopped", error="cancelled") for name in names(spec)]
+            results += [RunResult(name, "stopped", error="not started") for spec in pending for name in names(spec)]
     finally:
         ray.shutdown()
     return results

@@ -54,7 +54,10 @@ class SkillAgent(SoftActorCritic):
     def act(self, obs: np.ndarray, z: np.ndarray, deterministic: bool = False) -> np.ndarray:
         """a = tanh(μ + σ ε), or tanh(μ) when deterministic (no log-probability: acting needs none)."""
         mean, log_std = self.actor(self._tensor(obs), self._tensor(z))
-        u = mean if deterministic else mean + log_std.exp() * torch.randn_like(mean)
+        if deterministic:
+            return torch.tanh(mean).cpu().numpy()
+        noise = self.noise(mean)
+        u = mean + log_std.exp() * (torch.randn_like(mean) if noise is None else noise)
         return torch.tanh(u).cpu().numpy()
 
     @torch.no_grad()

@@ -32,6 +32,9 @@ def register(sub) -> None:
                    help="runs at a time (local default: usable cores / --threads; on Ray: no cap)")
     p.add_argument("--threads", type=_positive_int, default=1,
                    help="cores per run: its torch threads (and locally the cores its process is pinned to)")
+    p.add_argument("--batch-seeds", type=_positive_int, default=1, metavar="S",
+                   help="train the seeds of each method S at a time in one process, their updates batched into one "
+                        "step (each seed still an ordinary run folder); default 1: a process per run")
     p.add_argument("--ray", metavar="ADDR",
                    help="run on the Ray cluster at ADDR (HOST:PORT of the head's GCS, ray://HOST:PORT, or auto); "
                         "needs `pip install 'gisd[ray]'`, gisd on every node and OUT on a filesystem they share")
@@ -52,7 +55,7 @@ def run(args) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UserError(f"cannot create {args.out}: {exc.strerror or exc}") from None
-    results = sweep.run_sweep(specs, workers=args.workers, ray_address=args.ray,
+    results = sweep.run_sweep(specs, workers=args.workers, ray_address=args.ray, batch_seeds=args.batch_seeds,
                               report=lambda line: print(line, flush=True))
     written = sweep.write_coverage(sweep.finished_folders(specs, results), args.out,
                                    title=f"{args.env}: coverage, mean ± standard error over seeds")

@@ -26,7 +26,11 @@ def register(sub) -> None:
     p.add_argument("--policy", choices=["equivariant", "partial", "plain"], help="GISD's SAC variant")
     p.add_argument("--irreps", help="frequency mask of GISD skills, e.g. rot1, trivial, 'trivial,flip,trivial,flip'")
     p.add_argument("--steps", type=_positive_int, help="total environment steps")
-    p.add_argument("--seed", type=_seed)
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--seed", type=_seed)
+    which.add_argument("--seeds", type=_seed, nargs="+", metavar="SEED",
+                       help="train these seeds of the configuration in one process, their updates batched into one "
+                            "step: OUT/seed<N> is each seed's ordinary run folder (default OUT runs/PRESET-seeds)")
     p.add_argument("--out", type=_folder, help="run folder (default runs/PRESET-seedN)")
     p.add_argument("--device", help="auto (default), cpu, cuda, cuda:N")
     p.add_argument("--precision", choices=["fp32", "bf16"],
@@ -72,8 +76,9 @@ def parse_override(cfg, item: str) -> tuple[str, object]:
     return key, parsed
 
 
-def resolve_config(args):
-    """The preset (or, on --resume without --preset, the run's saved config), then the explicit flags."""
+def resolve_config(args, saved: Path | None = None):
+    """The preset (or, on --resume without --preset, the run's saved config: in --out, or in `saved`), then
+    the explicit flags."""
     from gisd.training.config import Config, default_preset_for, preset
 
     explicit = {k: getattr(args, k) for k in ("env", "algo", "policy", "irreps", "steps", "seed", "device", "precision") if getattr(args, k) is not None}
@@ -81,8 +86,8 @@ def resolve_config(args):
         raise UserError("--resume needs --out, the run folder to continue")
     if args.preset:
         cfg = preset(args.preset)
-    elif args.resume and (args.out / "config.json").exists():
-        cfg = Config.load(args.out / "config.json")
+    elif args.resume and ((saved or args.out) / "config.json").exists():
+        cfg = Config.load((saved or args.out) / "config.json")
     else:
         name = default_preset_for(explicit.get("env", "arena"), explicit.get("algo", "gisd"))
         cfg = preset(name or DEFAULT_PRESET)
@@ -92,7 +97,8 @@ def resolve_config(args):
     explicit["progress"] = not args.no_progress and sys.stderr.isatty()
     cfg = cfg.override(**explicit)
     cfg.validate()
-    out = args.out or Path("runs") / f"{args.preset or f'{cfg.env}-{cfg.algo}'}-seed{cfg.seed}"
+    name = args.preset or f"{cfg.env}-{cfg.algo}"
+    out = args.out or Path("runs") / (f"{name}-seeds" if getattr(args, "seeds", None) else f"{name}-seed{cfg.seed}")
     return cfg, out
 
 
@@ -100,6 +106,8 @@ def run(args) -> int:
     from gisd.agents.skill_discovery import NonFiniteError
     from gisd.training.trainer import STOP_EXIT_CODES, Trainer
 
+    if getattr(args, "seeds", None):
+        return run_seeds(args)
     cfg, out = resolve_config(args)
     trainer = Trainer(cfg, out, resume=args.resume)
     if args.resume:
@@ -127,3 +135,32 @@ def run(args) -> int:
     print(f"done: {trainer.env_steps:,} env steps, coverage {cov if cov is not None else 'n/a'} cells; "
           f"skill plot {out / 'skills.png'}, metrics {out / 'metrics.csv'}", flush=True)
     return 0
+
+
+def run_seeds(args) -> int:
+    """`gisd train --seeds …`: the seeds of one configuration in one process (`gisd.training.seed_batch`)."""
+    from gisd.training.seed_batch import SeedBatch, check_seed_set
+    from gisd.training.trainer import STOP_EXIT_CODES
+
+    check_seed_set(args.seeds)
+    if args.resume and args.out is not None and not (args.out / "seeds.json").exists() and (args.out / "config.json").exists():
+        raise UserError(f"--resume --seeds: {args.out} is a single run, not a folder of seeds; resume it without --seeds")
+    cfg, root = resolve_config(args, saved=None if args.out is None else args.out / f"seed{args.seeds[0]}")
+    batch = SeedBatch(cfg, args.seeds, root, resume=args.resume)
+    first = batch.runs[0]
+    print(f"seed-batched runs: {', '.join(str(r.out) for r in batch.runs)}  ({cfg.algo} on {cfg.env}, {cfg.steps:,} env "
+          f"steps each, device {first.device}, replay buffers {len(batch.runs) * first.buffer.nbytes / 2**20:.0f} MiB)",
+          flush=True)
+    try:
+        last = batch.train()
+    finally:
+        batch.close()
+    if batch.stopped_by:
+        print(f"stopped by {batch.stopped_by} at epoch {first.epoch}, checkpoints written; continue with --resume", flush=True)
+        return STOP_EXIT_CODES.get(batch.stopped_by, 1)
+    for r in batch.runs:
+        if r.cfg.seed not in batch.failed:
+            cov = last[r.cfg.seed].get("coverage")
+            print(f"done: seed {r.cfg.seed}, {r.env_steps:,} env steps, coverage {cov if cov is not None else 'n/a'} cells; "
+                  f"{r.out}", flush=True)
+    return 1 if batch.failed else 0

@@ -33,7 +33,9 @@ def member_linear(x: torch.Tensor, W: torch.Tensor, b: torch.Tensor | None) -> t
     if W.shape[1] == 1:
         # a single output (a critic's value) is a matrix-vector product, which BLAS sums in another order than
         # a batched matrix product: one small product per member keeps each member bit for bit the layer alone
-        return torch.stack([F.linear(x[e], W[e], None if b is None else b[e]) for e in range(E)])
+        # (unbind, not indexing: the backward of E selects would fill E zero tensors of the whole input)
+        bs = b.unbind(0) if b is not None else [None] * E
+        return torch.stack([F.linear(xe, We, be) for xe, We, be in zip(x.unbind(0), W.unbind(0), bs)])
     if b is None:
         return torch.bmm(x, W.transpose(1, 2))
     return torch.baddbmm(b.unsqueeze(1), x, W.transpose(1, 2))

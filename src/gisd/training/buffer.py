@@ -46,6 +46,14 @@ def available_memory_bytes() -> int | None:
     return min(found) if found else None
 
 
+def check_memory(need: int, what: str, memory_limit: int | None = None) -> None:
+    """UserError naming `what` when `need` bytes exceed 80 % of the memory available (or of `memory_limit`)."""
+    limit = available_memory_bytes() if memory_limit is None else memory_limit
+    if limit is not None and need > 0.8 * limit:
+        raise UserError(f"{what} needs {need / 2**30:.1f} GiB but only {limit / 2**30:.1f} GiB of memory is available; "
+                        f"lower buffer_size")
+
+
 class EpisodeReplayBuffer:
     """:param capacity: transitions to hold (rounded down to whole episodes).
     :param episode_length: T, steps per episode.
@@ -74,12 +82,7 @@ class EpisodeReplayBuffer:
         need = (self.episodes * (self.T + 1) * int(np.prod(stored)) * self.obs_dtype.itemsize
                 + self.episodes * self.T * action_dim * 4 + self.episodes * skill_dim * 4)
         self.nbytes = need
-        limit = available_memory_bytes() if memory_limit is None else memory_limit
-        if limit is not None and need > 0.8 * limit:
-            raise UserError(
-                f"a replay buffer of {capacity:,} transitions needs {need / 2**30:.1f} GiB but only "
-                f"{limit / 2**30:.1f} GiB of memory is available; lower buffer_size"
-            )
+        check_memory(need, f"a replay buffer of {capacity:,} transitions", memory_limit)
         self.obs = np.zeros((self.episodes, self.T + 1, *stored), dtype=self.obs_dtype)
         self.actions = np.zeros((self.episodes, self.T, action_dim), dtype=np.float32)
         self.skills = np.zeros((self.episodes, skill_dim), dtype=np.float32)

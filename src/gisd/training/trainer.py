@@ -266,12 +266,16 @@ def stop_signals():
 class Trainer:
     """:param resume: continue the run in `out` from its newest usable checkpoint (a folder that holds no
         run yet, as after a kill before its config was written, starts one).
+    :param own_stream: the agent samples its noise from a generator of its own (`torch_generator`), which
+        continues torch's global stream from after the networks are built: what the run draws is what it
+        would draw alone, while other runs in the process draw from theirs (`gisd.training.seed_batch`).
     :ivar resumed_from: the checkpoint the run continued from (None for a fresh start).
     :ivar stopped_by: the signal that stopped `train` early ("SIGINT", "SIGTERM"), else None.
     """
 
-    def __init__(self, cfg: Config, out: Path, resume: bool = False):
+    def __init__(self, cfg: Config, out: Path, resume: bool = False, own_stream: bool = False):
         cfg.validate()
+        self.own_stream = own_stream
         check_seed(cfg.seed)
         self.cfg, self.out = cfg, Path(out)
         self.device = resolve_device(cfg.device)
@@ -301,6 +305,10 @@ class Trainer:
         action_dim = int(np.prod(self.env.single_action_space.shape))
         self.T = self.env.max_episode_steps
         self.agent = build_agent(cfg, obs_shape, action_dim, self.symmetry, self.device)
+        # the agent's sampling noise: torch's global stream, or (seed-batched runs) a generator of its own that
+        # continues it from here, so that the run draws what it would draw alone
+        self.torch_generator = continued_generator(self.device) if self.own_stream else None
+        self.agent.generators = None if self.torch_generator is None else [self.torch_generator]
         pixels = len(obs_shape) == 3
         self.buffer = EpisodeReplayBuffer(cfg.buffer_size, self.T, obs_shape, action_dim, self.agent.skill_dim,
                                           obs_dtype=np.uint8 if pixels else np.float32, frame_stack=3 if pixels else 1,
@@ -363,10 +371,12 @@ class Trainer:
             self.agent.load_training_state(owned(state["agent"]))
             self.buffer.load_state_dict(state["buffer"])
             self.rng.bit_generator.state = rng_state_from(state["numpy_rng"])
-            torch.set_rng_state(state["torch_rng"])
+            self.set_torch_rng_state(state["torch_rng"])
             cuda_rng = state.get("cuda_rng")
             if cuda_rng and torch.cuda.is_available() and len(cuda_rng) == torch.cuda.device_count():
                 torch.cuda.set_rng_state_all(cuda_rng)
+            if self.torch_generator is not None and not self._own_cpu_stream() and "torch_generator" in state:
+                self.torch_generator.set_state(state["torch_generator"])
             self.epoch, self.env_steps, self.wall_time = int(state["epoch"]), int(state["env_steps"]), float(state["wall_time"])
         except (KeyError, IndexError, TypeError, ValueError, RuntimeError) as exc:
             raise UserError(f"checkpoint {path} does not fit this run ({type(exc).__name__}: "
@@ -378,15 +388,31 @@ class Trainer:
         path = self.out / f"ckpt_{self.epoch}.pt"
         payload = {
             "agent": self.agent.training_state(), "buffer": self.buffer.state_dict(),
-            "numpy_rng": rng_state_to(self.rng.bit_generator.state), "torch_rng": torch.get_rng_state(),
+            "numpy_rng": rng_state_to(self.rng.bit_generator.state), "torch_rng": self.torch_rng_state(),
             "epoch": self.epoch, "env_steps": self.env_steps, "wall_time": self.wall_time, "config": self.cfg.to_dict(),
         }
         if self.device.type == "cuda":
             payload["cuda_rng"] = torch.cuda.get_rng_state_all()
+        if self.torch_generator is not None and not self._own_cpu_stream():
+            payload["torch_generator"] = self.torch_generator.get_state()
         with writing(path):
             ckpt.save_checkpoint(path, payload)
             ckpt.rotate(self.out, self.cfg.keep_checkpoints)
         return path
+
+    def _own_cpu_stream(self) -> bool:
+        return self.torch_generator is not None and self.torch_generator.device.type == "cpu"
+
+    def torch_rng_state(self) -> torch.Tensor:
+        """The state of the CPU stream the agent samples from: its own generator, or torch's global one (so a
+        seed of a batched run resumes alone, and a single run in a batch, on the same stream)."""
+        return self.torch_generator.get_state() if self._own_cpu_stream() else torch.get_rng_state()
+
+    def set_torch_rng_state(self, state: torch.Tensor) -> None:
+        if self._own_cpu_stream():
+            self.torch_generator.set_state(state)
+        else:
+            torch.set_rng_state(state)
 
     def close(self) -> None:
         self.env.close()
@@ -468,9 +494,8 @@ class Trainer:
     def train(self) -> dict:
         """Run epochs until `steps`, or until a stop signal (then `stopped_by` is set); returns the last row."""
         cfg = self.cfg
-        steps_per_epoch = cfg.num_envs * self.T
-        total_epochs = math.ceil(cfg.steps / steps_per_epoch)
-        bar = _progress(cfg, total_epochs * steps_per_epoch, self.env_steps)
+        total_epochs = self.total_epochs
+        bar = _progress(cfg, total_epochs * cfg.num_envs * self.T, self.env_steps)
         last = {}
         try:
             with event_writer(self.out, self.env_steps if self.resume else None) as writer, stop_signals() as sig:
@@ -479,25 +504,36 @@ class Trainer:
                     t0 = time.perf_counter()
                     self.collect_epoch()
                     stats = self.update_epoch()
-                    check_finite_weights(self.agent, self.env_steps)
-                    self.epoch += 1
-                    row = {"epoch": self.epoch, "env_steps": self.env_steps, **stats}
-                    if self.epoch % cfg.eval_every == 0 or self.epoch == total_epochs:
-                        row.update(self.evaluate())
-                    dt = time.perf_counter() - t0
-                    self.wall_time += dt
-                    row.update(sps=round(steps_per_epoch / dt, 1), wall_time=round(self.wall_time, 2))
-                    check_finite({k: v for k, v in row.items() if isinstance(v, float)}, self.env_steps)
-                    if bar is not None:
-                        bar.update(steps_per_epoch)
-                        bar.set_postfix(sps=row["sps"], coverage=row.get("coverage", last.get("coverage")))
-                    last = row
-                    if end_epoch(self, writer, row, sig, total_epochs=total_epochs, checkpoint_every=cfg.checkpoint_every):
+                    last, stop = self.close_epoch(stats, t0, writer, sig, bar, last)
+                    if stop:
                         break
         finally:
             if bar is not None:
                 bar.close()
         return last
+
+    @property
+    def total_epochs(self) -> int:
+        return math.ceil(self.cfg.steps / (self.cfg.num_envs * self.T))
+
+    def close_epoch(self, stats: dict, t0: float, writer, sig: dict, bar=None, last: dict | None = None) -> tuple[dict, bool]:
+        """After an epoch's collection and updates (begun at perf_counter `t0`): check the weights, evaluate when
+        due, log the row, checkpoint when due; (the row, whether the run is to stop)."""
+        cfg, steps_per_epoch = self.cfg, self.cfg.num_envs * self.T
+        check_finite_weights(self.agent, self.env_steps)
+        self.epoch += 1
+        row = {"epoch": self.epoch, "env_steps": self.env_steps, **stats}
+        if self.epoch % cfg.eval_every == 0 or self.epoch == self.total_epochs:
+            row.update(self.evaluate())
+        dt = time.perf_counter() - t0
+        self.wall_time += dt
+        row.update(sps=round(steps_per_epoch / dt, 1), wall_time=round(self.wall_time, 2))
+        check_finite({k: v for k, v in row.items() if isinstance(v, float)}, self.env_steps)
+        if bar is not None:
+            bar.update(steps_per_epoch)
+            bar.set_postfix(sps=row["sps"], coverage=row.get("coverage", (last or {}).get("coverage")))
+        stop = end_epoch(self, writer, row, sig, total_epochs=self.total_epochs, checkpoint_every=cfg.checkpoint_every)
+        return row, stop
 
     def evaluate_at_start(self, writer) -> None:
         """The epoch-0 row: coverage of the untrained skills (deterministic acting and its own skill stream,
@@ -518,15 +554,26 @@ class Trainer:
             out = self.agent.update({k: self.agent._tensor(v) for k, v in batch.items()})
             for k, v in out.items():
                 acc.setdefault(k, []).append(v)
-        series = {k: torch.stack(v) for k, v in acc.items()}
+        return self.epoch_stats({k: torch.stack(v) for k, v in acc.items()})
+
+    def epoch_stats(self, series: dict[str, torch.Tensor]) -> dict:
+        """The epoch's mean of each logged scalar over its updates (`series`: one value per update); NonFiniteError
+        naming the first update that went wrong and what it broke (found only now: no device sync per update)."""
         stats = {k: float(v.mean()) for k, v in series.items()}
         bad = [k for k, v in stats.items() if not math.isfinite(v)]
-        if bad:  # name the first update that went wrong and what it broke (found only now: no device sync per update)
+        if bad:
             first = min(int((~torch.isfinite(series[k])).nonzero()[0]) for k in bad)
             names = [k for k in bad if not math.isfinite(float(series[k][first]))]
             raise NonFiniteError(f"non-finite {', '.join(names)} at env step {self.env_steps} "
                                  f"(update {first + 1} of {self.cfg.grad_steps} in epoch {self.epoch + 1})")
         return stats
+
+
+def continued_generator(device: torch.device) -> torch.Generator:
+    """A generator on `device` whose draws continue torch's global stream there from its present state."""
+    g = torch.Generator(device=device)
+    g.set_state(torch.get_rng_state() if device.type == "cpu" else torch.cuda.get_rng_state(device))
+    return g
 
 
 def check_finite_array(name: str, x: np.ndarray, step: int, detail: str = "") -> None:
