@@ -10,6 +10,8 @@ Prints, all measured in this one run (ratios, since machines are noisy):
     single updates;
   * the achieved FLOP rate of the single-seed arena update (torch's FlopCounterMode) as a fraction of this
     machine's fp32 matmul rate at 2048²;
+  * with --compile: the single-seed arena update with the networks torch.compiled (`compile=true`) against
+    eager, and how long compiling took;
   * with --baseline-src (the src/ folder of an earlier checkout, e.g. a `git worktree` at the commit before
     the twin critics were one network): the single-seed arena update of that code against this one's,
     interleaved in subprocesses.
@@ -149,6 +151,7 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=20, help="updates timed per measurement")
     p.add_argument("--baseline-src", help="src/ folder of another checkout to time the single-seed update of")
     p.add_argument("--skip-runs", action="store_true", help="only the update-step measurements")
+    p.add_argument("--compile", action="store_true", help="also time torch.compiled networks against eager ones")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     results = {"threads": args.threads, "torch": torch.__version__, "cpu": os.cpu_count()}
@@ -182,6 +185,27 @@ def main() -> None:
         print(f"\nsingle-seed {name} update: {1e3 * seconds:.2f} ms, {flops / 1e9:.3f} GFLOP, "
               f"{flops / seconds / 1e9:.1f} GFLOP/s = {flops / seconds / rate:.2f} of the 2048² matmul rate "
               f"({rate / 1e9:.0f} GFLOP/s)")
+
+    if args.compile:
+        from gisd.training.trainer import compile_networks
+
+        for name in ("arena-metra", "arena-gisd"):
+            (eager,), obs, act, B = agents(name, 1)
+            compiled = copy.deepcopy(eager)
+            compile_networks(compiled)
+            b = batch(None, B, obs, act, eager.skill_dim, torch.Generator().manual_seed(1))
+            t0 = time.perf_counter()
+            try:
+                compiled.update(b)
+            except Exception as exc:  # a network torch.compile cannot trace: say so, measure the rest
+                print(f"compiled {name}: failed ({type(exc).__name__}: {str(exc).splitlines()[0][:120]})")
+                continue
+            warm = time.perf_counter() - t0
+            e = time_updates(lambda: eager.update(b), args.repeats)
+            c = time_updates(lambda: compiled.update(b), args.repeats)
+            results[f"compile/{name}"] = {"eager_ms": 1e3 * e, "compiled_ms": 1e3 * c, "compile_s": warm, "speedup": e / c}
+            print(f"compiled {name} update: {1e3 * c:.2f} ms against eager {1e3 * e:.2f} ms ({e / c:.2f}×), "
+                  f"{warm:.0f} s to compile")
 
     if args.baseline_src:
         here = str(Path(__file__).resolve().parents[1] / "src")

@@ -56,6 +56,10 @@ class Config:
     """Update-step matmuls: `fp32`, or `bf16` (autocast of the actor's and critics' hidden layers; φ, the
     input and output layers, losses and weights stay float32). bf16 pays off on GPUs and on CPUs with AMX
     or AVX-512 BF16; elsewhere it is slower. Acting and evaluation always run in float32."""
+    compile: bool = False
+    """torch.compile the networks (φ, actor, critics, targets; `nn.Module.compile`, the backward through
+    AOTAutograd). Meant for GPUs; on a CPU it was measured slower (`benchmarks/bench_seeds.py --compile`),
+    and compiling takes a minute or more, so it is off by default."""
 
     # collection: 8 trajectories of one episode each, then `grad_steps` updates (METRA: 1,600 steps : 50 updates)
     num_envs: int = 8

@@ -34,7 +34,7 @@ from gisd.errors import UserError
 from gisd.training.buffer import check_memory
 from gisd.training.checkpoint import checkpoint_paths
 from gisd.training.config import Config
-from gisd.training.trainer import Trainer, check_seed, event_writer, stop_signals
+from gisd.training.trainer import Trainer, check_seed, compile_networks, event_writer, stop_signals
 
 SEEDS_FILE = "seeds.json"
 
@@ -83,6 +83,8 @@ class SeedBatch:
                                 f"gisd train --resume --out {self.folders[0]} (and so on)")
             self.agent = stack_agents([r.agent for r in self.runs])
             self.agent.generators = [r.torch_generator for r in self.runs]
+            if cfg.compile:
+                compile_networks(self.agent)
             if self.root is not None:
                 self._write_seed_record()
         except BaseException:

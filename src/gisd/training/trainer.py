@@ -56,7 +56,7 @@ METRIC_FIELDS = ["epoch", "env_steps", "coverage", "coverage_frac", "dead_ends",
 
 # fields a resumed run may change: train longer, on another device, in another precision or with other
 # threads, with or without a progress bar
-RESUMABLE_CHANGES = ("steps", "device", "precision", "threads", "progress")
+RESUMABLE_CHANGES = ("steps", "device", "precision", "threads", "progress", "compile")
 # what a stop signal makes the run exit with (the shell's 128 + signal number)
 STOP_EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
 
@@ -309,6 +309,8 @@ class Trainer:
         # continues it from here, so that the run draws what it would draw alone
         self.torch_generator = continued_generator(self.device) if self.own_stream else None
         self.agent.generators = None if self.torch_generator is None else [self.torch_generator]
+        if cfg.compile and not self.own_stream:  # a seed batch compiles its batched agent instead
+            compile_networks(self.agent)
         pixels = len(obs_shape) == 3
         self.buffer = EpisodeReplayBuffer(cfg.buffer_size, self.T, obs_shape, action_dim, self.agent.skill_dim,
                                           obs_dtype=np.uint8 if pixels else np.float32, frame_stack=3 if pixels else 1,
@@ -567,6 +569,12 @@ class Trainer:
             raise NonFiniteError(f"non-finite {', '.join(names)} at env step {self.env_steps} "
                                  f"(update {first + 1} of {self.cfg.grad_steps} in epoch {self.epoch + 1})")
         return stats
+
+
+def compile_networks(agent) -> None:
+    """torch.compile each network of the agent in place (its state dict keeps its names)."""
+    for net in (agent.phi, agent.actor, agent.critic, agent.target):
+        net.compile()
 
 
 def continued_generator(device: torch.device) -> torch.Generator:
