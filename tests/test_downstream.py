@@ -17,6 +17,7 @@ import torch
 
 from gisd.cli import main
 from gisd.downstream import DownstreamConfig, TaskEnvs, build_high_level, rollout, unit_skill
+from gisd.downstream.figures import figure_title, mirrored_goal_skills, plot_fourier_skills
 from gisd.downstream.hierarchical import (
     QUADRANT_SIGNS,
     TASKS,
@@ -29,7 +30,6 @@ from gisd.downstream.hierarchical import (
     quadrant_orbit,
     to_tensor,
 )
-from gisd.downstream.figures import figure_title, mirrored_goal_skills, plot_fourier_skills
 from gisd.envs.ant_multigoals import multigoal_symmetry
 from gisd.errors import UserError
 from gisd.groups import FourierSpace

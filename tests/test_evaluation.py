@@ -411,7 +411,8 @@ def test_report_refuses_a_folder_without_runs_in_one_line(tmp_path, capsys, dama
 
 
 def test_a_run_this_version_cannot_read_is_left_out_of_a_report_and_named(tmp_path, capsys):
-    from gisd.training.config import ARCHITECTURE_FIELDS, preset as make_preset
+    from gisd.training.config import ARCHITECTURE_FIELDS
+    from gisd.training.config import preset as make_preset
 
     for name, drop in (("new", ()), ("old", ARCHITECTURE_FIELDS)):
         folder = tmp_path / name

@@ -16,8 +16,6 @@ from gisd.groups import (
     direct_sum,
     signed_permutation_representation,
 )
-from gisd.nn.members import member_linear
-from gisd.nn.policy import LOG_STD_BOUNDS
 from gisd.nn import (
     EquivariantGaussianPolicy,
     EquivariantLinear,
@@ -33,6 +31,8 @@ from gisd.nn import (
     tanh_gaussian_log_prob,
     tanh_gaussian_sample,
 )
+from gisd.nn.members import member_linear
+from gisd.nn.policy import LOG_STD_BOUNDS
 
 torch.set_num_threads(1)
 

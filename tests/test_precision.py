@@ -14,10 +14,9 @@ from gisd.agents.networks import GroupAverage, mlp
 from gisd.agents.sac import make_adam
 from gisd.errors import UserError
 from gisd.groups import CyclicGroup, regular_representation
-from gisd.nn.members import member_linear
 from gisd.nn import EquivariantGaussianPolicy, EquivariantLinear, EquivariantMLP, InvariantMLP
+from gisd.nn.members import member_linear
 from gisd.training.config import Config
-
 from test_agent import random_batch, small_agent, symmetry_errors
 
 torch.set_num_threads(1)

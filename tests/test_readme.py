@@ -22,6 +22,6 @@ def test_readme_example_environment_passes_the_symmetry_checker():
 
 
 def test_readme_starts_with_the_two_setup_commands():
-    lines = [l.strip() for l in README.read_text().splitlines() if l.startswith("    ")][:2]
+    lines = [line.strip() for line in README.read_text().splitlines() if line.startswith("    ")][:2]
     assert lines == ["pip install torch==2.13.0 -e . && gisd train", "bash scripts/test.sh"]
     assert "bash scripts/test.sh" in (README.parent / ".ci" / "run").read_text()

@@ -102,7 +102,6 @@ def test_stacking_refuses_what_it_cannot_batch():
 # ---------------------------------------------------------------------------------------- seed-batched runs
 import csv  # noqa: E402
 
-from gisd.cli import main  # noqa: E402
 from gisd.training.seed_batch import SeedBatch, seed_folder  # noqa: E402
 from gisd.training.trainer import Trainer  # noqa: E402
 
@@ -128,14 +127,6 @@ def train_alone(cfg, out, resume=False):
     finally:
         t.close()
 
-
-def cli(args, capsys):
-    capsys.readouterr()
-    try:
-        rc = main(args)
-    except SystemExit as exc:
-        rc = exc.code
-    return rc, *capsys.readouterr()
 
 
 @pytest.mark.parametrize("name", list(VARIANTS))
@@ -165,7 +156,7 @@ def test_a_seed_of_a_batched_run_resumes_alone_on_its_own_stream(tmp_path):
     assert rows(seed_folder(tmp_path / "batch", 1)) == rows(tmp_path / "alone")
 
 
-def test_a_seed_that_turns_non_finite_stops_alone_and_the_others_finish(tmp_path, capsys, monkeypatch):
+def test_a_seed_that_turns_non_finite_stops_alone_and_the_others_finish(tmp_path, cli, monkeypatch):
     from gisd.agents.skill_discovery import SkillAgent
 
     update, calls = SkillAgent.update, []
@@ -181,7 +172,7 @@ def test_a_seed_that_turns_non_finite_stops_alone_and_the_others_finish(tmp_path
     monkeypatch.setattr(SkillAgent, "update", poison_seed_1)
     out = tmp_path / "batch"
     rc, stdout, err = cli(["train", "--preset", "arena-metra", "--seeds", "0", "1", "--out", str(out), "--no-progress",
-                           "--set", "steps=4000", "grad_steps=10", "hidden=32,32", "threads=1", "checkpoint_every=1"], capsys)
+                           "--set", "steps=4000", "grad_steps=10", "hidden=32,32", "threads=1", "checkpoint_every=1"])
     assert rc == 1
     assert "seed 1 stopped: non-finite" in err and "the other seeds go on" in err, err
     assert "done: seed 0, 4,000 env steps" in stdout, stdout
@@ -192,11 +183,11 @@ def test_a_seed_that_turns_non_finite_stops_alone_and_the_others_finish(tmp_path
         assert all(torch.isfinite(t).all() for t in state["agent"]["modules"].values() if t.is_floating_point()), path
 
 
-def test_seed_sets_that_cannot_run_are_refused_before_any_work(tmp_path, capsys, monkeypatch):
+def test_seed_sets_that_cannot_run_are_refused_before_any_work(tmp_path, cli, monkeypatch):
     base = ["train", "--preset", "arena-metra", "--no-progress", "--set", "steps=800", "threads=1"]
-    rc, _, err = cli(base + ["--seeds", "0", "1", "0", "--out", str(tmp_path / "a")], capsys)
+    rc, _, err = cli(base + ["--seeds", "0", "1", "0", "--out", str(tmp_path / "a")])
     assert rc == 2 and "--seeds lists 0 more than once" in err
-    rc, _, err = cli(base + ["--seed", "1", "--seeds", "0", "--out", str(tmp_path / "a")], capsys)
+    rc, _, err = cli(base + ["--seed", "1", "--seeds", "0", "--out", str(tmp_path / "a")])
     assert rc == 2 and "not allowed with argument --seed" in err
     assert not (tmp_path / "a").exists()
     # memory for one buffer, not for four
@@ -206,12 +197,12 @@ def test_seed_sets_that_cannot_run_are_refused_before_any_work(tmp_path, capsys,
     need = one.buffer.nbytes
     one.close()
     monkeypatch.setattr(buffer, "available_memory_bytes", lambda: int(2 * need))
-    rc, _, err = cli(base + ["--seeds", "0", "1", "2", "3", "--out", str(tmp_path / "m")], capsys)
+    rc, _, err = cli(base + ["--seeds", "0", "1", "2", "3", "--out", str(tmp_path / "m")])
     assert rc == 2 and "4 replay buffers" in err and "(one per seed)" in err, err
     monkeypatch.undo()
     # a resume with another seed set
-    assert cli(base + ["--seeds", "0", "1", "--out", str(tmp_path / "r")], capsys)[0] == 0
-    rc, _, err = cli(base + ["--seeds", "0", "2", "--resume", "--out", str(tmp_path / "r")], capsys)
+    assert cli(base + ["--seeds", "0", "1", "--out", str(tmp_path / "r")])[0] == 0
+    rc, _, err = cli(base + ["--seeds", "0", "2", "--resume", "--out", str(tmp_path / "r")])
     assert rc == 2 and "holds the seeds [0, 1]; --seeds gave [0, 2]" in err, err
-    rc, _, err = cli(base + ["--seeds", "0", "--resume", "--out", str(tmp_path / "r" / "seed0")], capsys)
+    rc, _, err = cli(base + ["--seeds", "0", "--resume", "--out", str(tmp_path / "r" / "seed0")])
     assert rc == 2 and "is a single run, not a folder of seeds" in err, err

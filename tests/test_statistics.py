@@ -8,8 +8,12 @@ import pytest
 
 from gisd.envs.arena import arena_symmetry
 from gisd.evaluation import statistics as st
-from gisd.evaluation.set_symmetry import (cell_set_asymmetry, set_asymmetry, skill_set_asymmetry,
-                                          trajectory_set_asymmetry)
+from gisd.evaluation.set_symmetry import (
+    cell_set_asymmetry,
+    set_asymmetry,
+    skill_set_asymmetry,
+    trajectory_set_asymmetry,
+)
 from gisd.groups import CyclicGroup, DihedralGroup, signed_permutation_representation
 
 C4 = CyclicGroup(4)

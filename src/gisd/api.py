@@ -38,7 +38,8 @@ def train(preset: str = "arena-gisd", *, out=None, seed: int = 0, seeds: list[in
           **changes) -> Run | list[Run]:
     """Train `preset` (any of `gisd.training.config.PRESETS`) with `changes` to its fields; one `Run`, or with
     `seeds` one per seed, trained together (`gisd.training.seed_batch`) into OUT/seed<N>."""
-    from gisd.training.config import Config, preset as preset_config
+    from gisd.training.config import Config
+    from gisd.training.config import preset as preset_config
     from gisd.training.seed_batch import SeedBatch
     from gisd.training.trainer import Trainer
 

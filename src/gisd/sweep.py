@@ -33,10 +33,10 @@ import os
 import sys
 import time
 import traceback
+from collections.abc import Callable, Iterable
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterable
 
 from gisd.errors import UserError
 from gisd.runs.lock import hold
@@ -575,7 +575,7 @@ def probe_ray(address: str, timeout: float = RAY_PROBE_TIMEOUT_S) -> None:
             s.settimeout(timeout)
             s.sendall(b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + b"\x00\x00\x00\x04\x00\x00\x00\x00\x00")
             head = s.recv(9)
-    except socket.timeout:
+    except TimeoutError:
         raise UserError(f"cannot reach the Ray cluster at {address}: no answer within {timeout:g} s") from None
     except OSError as exc:
         raise UserError(f"cannot reach the Ray cluster at {address}: {exc.strerror or exc}") from None

@@ -18,7 +18,7 @@ def register(subparsers) -> None:
             "errors per element and per index group; exits 0 within tolerance, 1 otherwise."
         ),
     )
-    p.add_argument("--env", required=True, help="environment short name or gisd/ id (e.g. ant, ant-multigoal)")
+    p.add_argument("--env", required=True, help="environment short name (e.g. ant, ant-multigoal), a Gymnasium id, or package.module:Class")
     p.add_argument("--samples", type=int, default=64, help="transitions to test (default 64)")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the rollouts, actions and resets (default 0)")
     p.add_argument("--tol", type=float, default=1e-6, help="largest accepted state/observation error (default 1e-6)")

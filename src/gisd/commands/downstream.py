@@ -82,10 +82,10 @@ def resolve_config(args):
 
 
 def run(args) -> int:
+    import torch
+
     from gisd.downstream.hierarchical import Downstream
     from gisd.training.trainer import STOP_EXIT_CODES
-
-    import torch
 
     cfg = resolve_config(args)
     torch.set_num_threads(cfg.torch_threads)

@@ -21,7 +21,7 @@ def register(sub) -> None:
     from gisd.training.config import PRESETS
 
     p.add_argument("--preset", help=", ".join(PRESETS))
-    p.add_argument("--env", help="environment short name (arena, maze, ant, quadruped, …)")
+    p.add_argument("--env", help="environment short name (arena, maze, ant, quadruped, …), a Gymnasium id, or package.module:Class of your own")
     p.add_argument("--algo", choices=["metra", "gisd"])
     p.add_argument("--policy", choices=["equivariant", "partial", "plain"], help="GISD's SAC variant")
     p.add_argument("--irreps", help="frequency mask of GISD skills, e.g. rot1, trivial, 'trivial,flip,trivial,flip'")
@@ -79,6 +79,7 @@ def parse_override(cfg, item: str) -> tuple[str, object]:
 def resolve_config(args, saved: Path | None = None):
     """The preset (or, on --resume without --preset, the run's saved config: in --out, or in `saved`), then
     the explicit flags."""
+    from gisd.envs import is_user_env
     from gisd.training.config import Config, default_preset_for, preset
 
     explicit = {k: getattr(args, k) for k in ("env", "algo", "policy", "irreps", "steps", "seed", "device", "precision") if getattr(args, k) is not None}
@@ -88,6 +89,8 @@ def resolve_config(args, saved: Path | None = None):
         cfg = preset(args.preset)
     elif args.resume and ((saved or args.out) / "config.json").exists():
         cfg = Config.load((saved or args.out) / "config.json")
+    elif "env" in explicit and is_user_env(explicit["env"]):
+        cfg = user_env_config(explicit["env"], explicit.get("algo", "gisd"))
     else:
         name = default_preset_for(explicit.get("env", "arena"), explicit.get("algo", "gisd"))
         cfg = preset(name or DEFAULT_PRESET)
@@ -97,9 +100,32 @@ def resolve_config(args, saved: Path | None = None):
     explicit["progress"] = not args.no_progress and sys.stderr.isatty()
     cfg = cfg.override(**explicit)
     cfg.validate()
-    name = args.preset or f"{cfg.env}-{cfg.algo}"
+    name = (args.preset or f"{cfg.env}-{cfg.algo}").replace(":", ".")  # package.module:Class as a folder name
     out = args.out or Path("runs") / (f"{name}-seeds" if getattr(args, "seeds", None) else f"{name}-seed{cfg.seed}")
     return cfg, out
+
+
+def user_env_config(env: str, algo: str):
+    """The configuration of an environment of the user's own (`--env module:Class`): its networks as wide as its
+    observations ask (`config_for_env`); UserError when it does not import, build or, for GISD, declare a symmetry."""
+    from gisd.envs import make, symmetry_of
+    from gisd.training.config import config_for_env
+
+    try:
+        e = make(env)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    except Exception as exc:
+        raise UserError(f"--env {env!r}: the environment cannot be built ({type(exc).__name__}: {exc})") from None
+    try:
+        sym = symmetry_of(e)
+        if algo == "gisd" and sym is None:
+            raise UserError(f"--env {env!r} declares no Symmetry (a `symmetry` attribute), which GISD needs; "
+                            f"declare one (README: Adding your own symmetric environment) or train --algo metra")
+        obs_dim = int(e.observation_space.shape[0]) if len(e.observation_space.shape) == 1 else 1024
+        return config_for_env(env, algo, obs_dim, sym.group.order if sym is not None else 1)
+    finally:
+        e.close()
 
 
 def run(args) -> int:

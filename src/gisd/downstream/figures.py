@@ -79,8 +79,8 @@ def plot_fourier_skills(data: dict, space, path: Path, title: str) -> None:
         ax.set_title(f"t = {t}:  |z(g·goal) − ρ(g)·z(goal)| = {np.linalg.norm(z_g[t] - pred[t]):.2f}", fontsize=8)
         ax.set_ylim(-1.1, 1.1)
     axes[0][0].set_ylabel("skill component")
-    from matplotlib.patches import Patch
     from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
     handles = [Patch(facecolor="w", edgecolor="k", label="goal"), Patch(facecolor="w", edgecolor="k", hatch="//", label="g·goal"),
                Line2D([], [], color="k", marker="x", ls="", label="ρ(g)·z(goal)")]

@@ -63,8 +63,8 @@ from gisd.errors import UserError
 from gisd.evaluation.statistics import permutation_p_value
 from gisd.groups import FourierSpace, Representation, direct_sum
 from gisd.nn import FlipEquivariantCNN, PixelEncoder, tanh_gaussian_sample
-from gisd.training import checkpoint as ckpt
 from gisd.runs.lock import hold
+from gisd.training import checkpoint as ckpt
 from gisd.training import provenance
 from gisd.training.config import Config
 from gisd.training.trainer import (

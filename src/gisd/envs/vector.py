@@ -95,7 +95,7 @@ class VectorEnv(ABC):
             self.elapsed_steps = 0
         return obs
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 (a default that releases nothing, not an abstract method)
         """Release threads and simulators."""
 
     def __enter__(self):

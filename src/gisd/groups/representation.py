@@ -9,8 +9,8 @@ equivariant layers use that structure to stay as cheap as plain ones.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping, Sequence
 from functools import cached_property
-from typing import Callable, Mapping, Sequence
 
 import numpy as np
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Callable, Sequence, Union
+from collections.abc import Callable, Sequence
 
 import torch
 from torch import nn
@@ -11,7 +11,7 @@ from gisd.groups import GroupElement, Representation
 
 # How g acts on one input or output: a representation on the last axis, any callable (g, x) -> g·x
 # (an image flip), or None for "does not move" (an invariant output).
-Action = Union[Representation, Callable[[GroupElement, torch.Tensor], torch.Tensor], None]
+Action = Representation | Callable[[GroupElement, torch.Tensor], torch.Tensor] | None
 
 
 def act(rep: Representation, g: GroupElement, x: torch.Tensor) -> torch.Tensor:

@@ -10,7 +10,7 @@ regular fields: channel pairs (2a, 2a+1) that the flip swaps while mirroring eac
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import torch
 import torch.nn.functional as F

@@ -96,7 +96,7 @@ def init_linear(layer: nn.Module, init: str, gain: float = 1.0) -> nn.Module:
 
 def members_of(module: nn.Module) -> int:
     """The members E of a network (every parameter carries them on its first axis)."""
-    counts = {m.members for m in module.modules() if hasattr(m, "members") and isinstance(getattr(m, "members"), int)}
+    counts = {m.members for m in module.modules() if hasattr(m, "members") and isinstance(m.members, int)}
     if len(counts) > 1:
         raise ValueError(f"a network whose layers have different member counts {sorted(counts)}")
     return counts.pop() if counts else 1

@@ -7,7 +7,7 @@ w/|G| copies of the regular representation (|G| coordinates per copy, a "regular
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import torch

@@ -13,7 +13,6 @@ from pathlib import Path
 
 from gisd.errors import UserError
 
-
 CHOICES: dict[str, tuple[str, ...]] = {
     "normalize_obs": ("none", "preset", "orbit"),
     "obs_stats": ("official", "recomputed"),
@@ -120,10 +119,13 @@ class Config:
     progress: bool = True
 
     def validate(self) -> None:
-        from gisd.envs import ENVS
+        from gisd.envs import ENVS, env_id
 
         if self.env not in ENVS:
-            raise UserError(f"unknown environment {self.env!r}; valid: {', '.join(ENVS)}")
+            try:
+                env_id(self.env)
+            except ValueError as exc:
+                raise UserError(str(exc)) from None
         if self.algo not in ("metra", "gisd"):
             raise UserError(f"unknown algorithm {self.algo!r}; valid: metra, gisd")
         if self.policy not in ("equivariant", "partial", "plain"):
@@ -250,6 +252,22 @@ def preset(name: str) -> Config:
     if name not in PRESETS:
         raise UserError(f"unknown preset {name!r}; valid: {', '.join(PRESETS)}")
     return Config(**PRESETS[name])
+
+
+def scaled_width(obs_dim: int, group_order: int = 1) -> int:
+    """Hidden width for an environment without a preset: 32 per observation number as a power of two in
+    [128, 1024] (the arena's 2 numbers give 128, the Ant's 29 METRA's 1024), rounded up to a multiple of |G|
+    (an equivariant layer's width is a number of regular fields)."""
+    width = min(1024, max(128, 1 << math.ceil(math.log2(max(1, 32 * obs_dim)))))
+    return -(-width // group_order) * group_order
+
+
+def config_for_env(env: str, algo: str, obs_dim: int, group_order: int = 1) -> "Config":
+    """The configuration of an environment that has no preset (a user's own): METRA's hyperparameters with
+    networks as wide as `scaled_width`, 8 × horizon steps then 50 updates per epoch."""
+    width = scaled_width(obs_dim, group_order)
+    return Config(env=env, algo=algo, hidden=(width, width), partial_free_hidden=(width // 2, width // 2),
+                  steps=200_000, buffer_size=200_000, eval_every=10, checkpoint_every=10)
 
 
 def default_preset_for(env: str, algo: str) -> str | None:
