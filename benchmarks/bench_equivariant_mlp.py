@@ -49,8 +49,10 @@ def main():
     }
     # the library's fused Adam, and torch's default per-tensor Adam (which costs the plain MLP's 4x more
     # parameters more, so it flatters the ratio)
-    opts = {"fused": {k: make_adam(n.parameters(), 1e-4, torch.device("cpu")) for k, n in nets.items()},
-            "per-tensor": {k: torch.optim.Adam(n.parameters(), lr=1e-4, foreach=False) for k, n in nets.items()}}
+    opts = {
+        "fused": {k: make_adam(n.parameters(), 1e-4, torch.device("cpu")) for k, n in nets.items()},
+        "per-tensor": {k: torch.optim.Adam(n.parameters(), lr=1e-4, foreach=False) for k, n in nets.items()},
+    }
     x = torch.randn(args.batch, 29)
     target = torch.randn(args.batch, 2)
 
@@ -66,8 +68,11 @@ def main():
         with torch.no_grad():
             nets[name](x)
 
-    phases = {"train fused": lambda k: train_step(k, "fused"), "train per-tensor": lambda k: train_step(k, "per-tensor"),
-              "infer": infer_step}
+    phases = {
+        "train fused": lambda k: train_step(k, "fused"),
+        "train per-tensor": lambda k: train_step(k, "per-tensor"),
+        "infer": infer_step,
+    }
     times = {(phase, k): [] for phase in phases for k in nets}
     for phase, step in phases.items():
         for k in nets:  # warm-up: allocator, caches
@@ -79,14 +84,23 @@ def main():
                 step(k)
                 times[phase, k].append(time.perf_counter() - t0)
 
-    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, batch {args.batch}, {args.reps} interleaved reps (median)")
-    print(f"parameters: plain {sum(p.numel() for p in nets['plain'].parameters()):,}, "
-          f"equivariant {sum(p.numel() for p in nets['equivariant'].parameters()):,}")
-    for phase, label, goal in (("train fused", "training, fused Adam", 1.3), ("train per-tensor", "training, per-tensor Adam", 1.3),
-                               ("infer", "inference (eval, no_grad)", 1.05)):
+    print(
+        f"torch {torch.__version__}, threads {torch.get_num_threads()}, batch {args.batch}, {args.reps} interleaved reps (median)"
+    )
+    print(
+        f"parameters: plain {sum(p.numel() for p in nets['plain'].parameters()):,}, "
+        f"equivariant {sum(p.numel() for p in nets['equivariant'].parameters()):,}"
+    )
+    for phase, label, goal in (
+        ("train fused", "training, fused Adam", 1.3),
+        ("train per-tensor", "training, per-tensor Adam", 1.3),
+        ("infer", "inference (eval, no_grad)", 1.05),
+    ):
         plain = statistics.median(times[phase, "plain"]) * 1e3
         equi = statistics.median(times[phase, "equivariant"]) * 1e3
-        print(f"{label:27s} plain {plain:7.2f} ms   equivariant {equi:7.2f} ms   ratio {equi / plain:5.2f}  (target ≤ {goal})")
+        print(
+            f"{label:27s} plain {plain:7.2f} ms   equivariant {equi:7.2f} ms   ratio {equi / plain:5.2f}  (target ≤ {goal})"
+        )
 
 
 if __name__ == "__main__":

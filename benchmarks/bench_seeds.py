@@ -38,6 +38,13 @@ from gisd.training.config import preset
 from gisd.training.seed_batch import SeedBatch
 from gisd.training.trainer import Trainer, build_agent
 
+DEVICE = torch.device("cpu")
+
+
+def sync() -> None:
+    if DEVICE.type == "cuda":
+        torch.cuda.synchronize()
+
 
 def agents(name: str, S: int, **changes):
     env = make(name.split("-")[0])
@@ -46,23 +53,29 @@ def agents(name: str, S: int, **changes):
     out = []
     for s in range(S):
         torch.manual_seed(s)
-        out.append(build_agent(cfg, env.observation_space.shape, env.action_space.shape[0], sym, torch.device("cpu")))
+        out.append(build_agent(cfg, env.observation_space.shape, env.action_space.shape[0], sym, DEVICE))
     return out, env.observation_space.shape[0], env.action_space.shape[0], cfg.batch_size
 
 
 def batch(S: int | None, B: int, obs: int, act: int, D: int, g: torch.Generator) -> dict:
     lead = () if S is None else (S,)
-    return {"obs": torch.randn(*lead, B, obs, generator=g), "next_obs": torch.randn(*lead, B, obs, generator=g),
-            "action": torch.rand(*lead, B, act, generator=g) * 2 - 1,
-            "skill": torch.nn.functional.normalize(torch.randn(*lead, B, D, generator=g), dim=-1),
-            "done": torch.zeros(*lead, B)}
+    out = {
+        "obs": torch.randn(*lead, B, obs, generator=g),
+        "next_obs": torch.randn(*lead, B, obs, generator=g),
+        "action": torch.rand(*lead, B, act, generator=g) * 2 - 1,
+        "skill": torch.nn.functional.normalize(torch.randn(*lead, B, D, generator=g), dim=-1),
+        "done": torch.zeros(*lead, B),
+    }
+    return {k: v.to(DEVICE) for k, v in out.items()}
 
 
 def time_updates(step, repeats: int) -> float:
     step()  # warm-up: allocations, the equivariant layers' assembled weights
+    sync()
     t0 = time.perf_counter()
     for _ in range(repeats):
         step()
+    sync()
     return (time.perf_counter() - t0) / repeats
 
 
@@ -139,8 +152,13 @@ print((time.perf_counter() - t0) / int(sys.argv[3]))
 
 def subprocess_update(src: str, threads: int, name: str, repeats: int) -> float:
     env = dict(os.environ, PYTHONPATH=src)
-    out = subprocess.run([sys.executable, "-c", SINGLE_UPDATE, str(threads), name, str(repeats)], env=env,
-                         capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", SINGLE_UPDATE, str(threads), name, str(repeats)],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     return float(out.stdout.strip().splitlines()[-1])
 
 
@@ -152,8 +170,18 @@ def main() -> None:
     p.add_argument("--baseline-src", help="src/ folder of another checkout to time the single-seed update of")
     p.add_argument("--skip-runs", action="store_true", help="only the update-step measurements")
     p.add_argument("--compile", action="store_true", help="also time torch.compiled networks against eager ones")
+    p.add_argument(
+        "--device",
+        default="cpu",
+        help="cpu, or cuda: the update-step measurements on the GPU, with S = "
+        "1, 8 and 32 at METRA's Ant width (whole runs and the subprocess baseline stay on the CPU)",
+    )
     args = p.parse_args()
     torch.set_num_threads(args.threads)
+    global DEVICE
+    DEVICE = torch.device(args.device)
+    if DEVICE.type == "cuda":
+        args.skip_runs = True
     results = {"threads": args.threads, "torch": torch.__version__, "cpu": os.cpu_count()}
     print(f"torch {torch.__version__}, {args.threads} thread(s)")
 
@@ -166,25 +194,38 @@ def main() -> None:
                 print(f"  {name:12s} S={S}: sequential {seq:6.1f} s, batched {bat:6.1f} s, ratio {bat / seq:.2f}×")
 
     print("\nthe update step alone: S single updates vs one batched update of S seeds")
-    for name, S, changes in (("arena-metra", 4, {}), ("arena-metra", 8, {}), ("arena-gisd", 8, {}),
-                             ("ant-metra", 2, {}), ("ant-metra", 4, {})):
+    cases = [("arena-metra", 4), ("arena-metra", 8), ("arena-gisd", 8), ("ant-metra", 2), ("ant-metra", 4)]
+    if DEVICE.type == "cuda":
+        cases = [("arena-metra", 8), ("ant-metra", 1), ("ant-metra", 8), ("ant-metra", 32)]
+    for name, S in cases:
+        changes = {}
         reps = args.repeats if name.startswith("arena") else max(3, args.repeats // 5)
         seq, bat = update_ratio(name, S, reps, **changes)
         results[f"update/{name}/S{S}"] = {"sequential_ms": 1e3 * seq, "batched_ms": 1e3 * bat, "ratio": bat / seq}
-        print(f"  {name:12s} S={S}: {1e3 * seq / S:7.2f} ms per seed alone, {1e3 * bat / S:7.2f} ms per seed batched, "
-              f"ratio {bat / seq:.2f}×")
+        print(
+            f"  {name:12s} S={S}: {1e3 * seq / S:7.2f} ms per seed alone, {1e3 * bat / S:7.2f} ms per seed batched, "
+            f"ratio {bat / seq:.2f}×"
+        )
 
+    if DEVICE.type == "cuda":
+        print("\n" + json.dumps(results))
+        return
     rate = matmul_rate()
     for name in ("arena-metra", "arena-gisd"):
         (agent,), obs, act, B = agents(name, 1)
         b = batch(None, B, obs, act, agent.skill_dim, torch.Generator().manual_seed(1))
         seconds = time_updates(lambda: agent.update(b), args.repeats)
         flops = update_flops(name)
-        results[f"single/{name}"] = {"ms": 1e3 * seconds, "gflop_per_update": flops / 1e9,
-                                     "fraction_of_matmul_rate": flops / seconds / rate}
-        print(f"\nsingle-seed {name} update: {1e3 * seconds:.2f} ms, {flops / 1e9:.3f} GFLOP, "
-              f"{flops / seconds / 1e9:.1f} GFLOP/s = {flops / seconds / rate:.2f} of the 2048² matmul rate "
-              f"({rate / 1e9:.0f} GFLOP/s)")
+        results[f"single/{name}"] = {
+            "ms": 1e3 * seconds,
+            "gflop_per_update": flops / 1e9,
+            "fraction_of_matmul_rate": flops / seconds / rate,
+        }
+        print(
+            f"\nsingle-seed {name} update: {1e3 * seconds:.2f} ms, {flops / 1e9:.3f} GFLOP, "
+            f"{flops / seconds / 1e9:.1f} GFLOP/s = {flops / seconds / rate:.2f} of the 2048² matmul rate "
+            f"({rate / 1e9:.0f} GFLOP/s)"
+        )
 
     if args.compile:
         from gisd.training.trainer import compile_networks
@@ -203,9 +244,16 @@ def main() -> None:
             warm = time.perf_counter() - t0
             e = time_updates(lambda: eager.update(b), args.repeats)
             c = time_updates(lambda: compiled.update(b), args.repeats)
-            results[f"compile/{name}"] = {"eager_ms": 1e3 * e, "compiled_ms": 1e3 * c, "compile_s": warm, "speedup": e / c}
-            print(f"compiled {name} update: {1e3 * c:.2f} ms against eager {1e3 * e:.2f} ms ({e / c:.2f}×), "
-                  f"{warm:.0f} s to compile")
+            results[f"compile/{name}"] = {
+                "eager_ms": 1e3 * e,
+                "compiled_ms": 1e3 * c,
+                "compile_s": warm,
+                "speedup": e / c,
+            }
+            print(
+                f"compiled {name} update: {1e3 * c:.2f} ms against eager {1e3 * e:.2f} ms ({e / c:.2f}×), "
+                f"{warm:.0f} s to compile"
+            )
 
     if args.baseline_src:
         here = str(Path(__file__).resolve().parents[1] / "src")
@@ -216,8 +264,10 @@ def main() -> None:
                 new.append(subprocess_update(here, args.threads, name, args.repeats * 5))
             o, n = min(old), min(new)
             results[f"baseline/{name}"] = {"baseline_ms": 1e3 * o, "this_ms": 1e3 * n, "speedup": o / n}
-            print(f"single-seed {name} update: {args.baseline_src} {1e3 * o:.2f} ms, this code {1e3 * n:.2f} ms, "
-                  f"{o / n:.2f}× faster (best of 3 interleaved)")
+            print(
+                f"single-seed {name} update: {args.baseline_src} {1e3 * o:.2f} ms, this code {1e3 * n:.2f} ms, "
+                f"{o / n:.2f}× faster (best of 3 interleaved)"
+            )
     print("\n" + json.dumps(results))
 
 

@@ -57,8 +57,9 @@ def sync() -> None:
 
 
 def make_trainer(name: str, out: Path, **over) -> Trainer:
-    cfg = preset(name).override(learning_starts=0, progress=False, eval_every=10**9, checkpoint_every=10**9,
-                                device=DEVICE, **over)
+    cfg = preset(name).override(
+        learning_starts=0, progress=False, eval_every=10**9, checkpoint_every=10**9, device=DEVICE, **over
+    )
     return Trainer(cfg, out)
 
 
@@ -139,10 +140,14 @@ def main() -> None:
     DEVICE = args.device
     torch.set_num_threads(args.threads)
     where = torch.cuda.get_device_name(torch.device(DEVICE)) if DEVICE.startswith("cuda") else "CPU"
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, MuJoCo {mujoco.__version__}, networks on {where}")
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads, MuJoCo {mujoco.__version__}, networks on {where}"
+    )
 
     with tempfile.TemporaryDirectory() as tmp:
-        loops = {prec: make_trainer("ant-metra", Path(tmp) / f"metra-{prec}", precision=prec) for prec in ("fp32", "bf16")}
+        loops = {
+            prec: make_trainer("ant-metra", Path(tmp) / f"metra-{prec}", precision=prec) for prec in ("fp32", "bf16")
+        }
         for trainer in loops.values():
             trainer.collect_epoch()  # fill the buffer with one epoch of data
         metra = loops["fp32"]
@@ -156,7 +161,9 @@ def main() -> None:
             for prec, trainer in loops.items():
                 epoch[prec].append(full_loop_epoch(trainer))
             naive_runs.append(naive_loop_rate(naive, metra.buffer, metra.cfg.batch_size, steps))
-        full = {prec: steps / (np.median([c for c, _ in e]) + np.median([u for _, u in e])) for prec, e in epoch.items()}
+        full = {
+            prec: steps / (np.median([c for c, _ in e]) + np.median([u for _, u in e])) for prec, e in epoch.items()
+        }
         collect_rate = steps / np.median([c for e in epoch.values() for c, _ in e])
         naive_rate = float(np.median([r for r, _ in naive_runs]))
         naive_update = float(np.median([u for _, u in naive_runs]))
@@ -164,7 +171,9 @@ def main() -> None:
 
         flops = update_flops(metra)
         t_update = {prec: time_updates(trainer, args.updates) for prec, trainer in loops.items()}
-        mm = {prec: matmul_rate(dt, 256, 1024, 1024) for prec, dt in (("fp32", torch.float32), ("bf16", torch.bfloat16))}
+        mm = {
+            prec: matmul_rate(dt, 256, 1024, 1024) for prec, dt in (("fp32", torch.float32), ("bf16", torch.bfloat16))
+        }
         mm_2048 = matmul_rate(torch.float32, 2048, 2048, 2048)
 
         # GISD against METRA at equal width, in both precisions, interleaved
@@ -184,19 +193,39 @@ def main() -> None:
     print(f"\nfull loop, fp32 (8 envs, batched inference, 50 updates / 1,600 steps): {full['fp32']:8.1f} env steps/s")
     print(f"full loop, bf16 autocast                                        : {full['bf16']:8.1f} env steps/s")
     print(f"naive eager loop (1 env, 1 update / 32 steps, fp32)             : {naive_rate:8.1f} env steps/s")
-    print(f"  ratio full fp32 / naive                                       : {full['fp32'] / naive_rate:8.2f}   (target >= 1.5)")
-    print(f"  ratio full bf16 / naive                                       : {full['bf16'] / naive_rate:8.2f}   (target >= 1.5)")
-    print(f"  update step: naive {naive_update * 1e3:.1f} ms, library fp32 {t_update['fp32'] * 1e3:.1f} ms, bf16 {t_update['bf16'] * 1e3:.1f} ms")
-    print(f"\nupdate step: {flops / 1e9:.2f} GFLOP; fp32 {flops / t_update['fp32'] / 1e9:.1f} GFLOP/s, bf16 {flops / t_update['bf16'] / 1e9:.1f} GFLOP/s")
-    print(f"matmul rate (256x1024)·(1024x1024): fp32 {mm['fp32'] / 1e9:.1f} GFLOP/s, bf16 {mm['bf16'] / 1e9:.1f} GFLOP/s; fp32 2048²: {mm_2048 / 1e9:.1f} GFLOP/s")
-    print(f"  fp32 update / fp32 matmul at its shape                        : {flops / t_update['fp32'] / mm['fp32']:8.2f}   (target >= 0.60)")
-    print(f"  fp32 update / fp32 matmul at 2048²                            : {flops / t_update['fp32'] / mm_2048:8.2f}")
-    print(f"  bf16 update / bf16 matmul at its shape                        : {flops / t_update['bf16'] / mm['bf16']:8.2f}")
+    print(
+        f"  ratio full fp32 / naive                                       : {full['fp32'] / naive_rate:8.2f}   (target >= 1.5)"
+    )
+    print(
+        f"  ratio full bf16 / naive                                       : {full['bf16'] / naive_rate:8.2f}   (target >= 1.5)"
+    )
+    print(
+        f"  update step: naive {naive_update * 1e3:.1f} ms, library fp32 {t_update['fp32'] * 1e3:.1f} ms, bf16 {t_update['bf16'] * 1e3:.1f} ms"
+    )
+    print(
+        f"\nupdate step: {flops / 1e9:.2f} GFLOP; fp32 {flops / t_update['fp32'] / 1e9:.1f} GFLOP/s, bf16 {flops / t_update['bf16'] / 1e9:.1f} GFLOP/s"
+    )
+    print(
+        f"matmul rate (256x1024)·(1024x1024): fp32 {mm['fp32'] / 1e9:.1f} GFLOP/s, bf16 {mm['bf16'] / 1e9:.1f} GFLOP/s; fp32 2048²: {mm_2048 / 1e9:.1f} GFLOP/s"
+    )
+    print(
+        f"  fp32 update / fp32 matmul at its shape                        : {flops / t_update['fp32'] / mm['fp32']:8.2f}   (target >= 0.60)"
+    )
+    print(
+        f"  fp32 update / fp32 matmul at 2048²                            : {flops / t_update['fp32'] / mm_2048:8.2f}"
+    )
+    print(
+        f"  bf16 update / bf16 matmul at its shape                        : {flops / t_update['bf16'] / mm['bf16']:8.2f}"
+    )
     print(f"\ncollection with inference: {collect_rate:8.1f} env steps/s; bare mj_step physics: {physics:8.1f} steps/s")
-    print(f"  ratio collection / physics                                    : {collect_rate / physics:8.2f}   (target >= 0.7)")
+    print(
+        f"  ratio collection / physics                                    : {collect_rate / physics:8.2f}   (target >= 0.7)"
+    )
     print("\nupdate step at width 1024 (median of 3 interleaved timings):")
     for (name, prec), v in med.items():
-        print(f"  {name:18s} {prec}  {v * 1e3:7.1f} ms   {v / med[('metra', prec)]:5.2f}x METRA {prec}   (target for GISD <= 1.3x)")
+        print(
+            f"  {name:18s} {prec}  {v * 1e3:7.1f} ms   {v / med[('metra', prec)]:5.2f}x METRA {prec}   (target for GISD <= 1.3x)"
+        )
 
 
 if __name__ == "__main__":

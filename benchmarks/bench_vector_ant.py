@@ -139,8 +139,10 @@ def main() -> None:
     model = load_ant_model()
     rng = np.random.default_rng(0)
     T = args.threads
-    print(f"Ant, frame_skip {FRAME_SKIP}, {usable_cores()} usable cores, T = {T} threads, "
-          f"MuJoCo {mujoco.__version__}; env steps/s, best of {args.rounds} interleaved slices of {args.slice} s")
+    print(
+        f"Ant, frame_skip {FRAME_SKIP}, {usable_cores()} usable cores, T = {T} threads, "
+        f"MuJoCo {mujoco.__version__}; env steps/s, best of {args.rounds} interleaved slices of {args.slice} s"
+    )
     header = f"{'N':>3} {'bare 1 thr':>11} {f'bare {T} thr':>11} {'vector':>9} {'rollout':>9} {'vector/bare':>12} {'rollout/bare':>13}"
     print(header)
     for n in args.sizes:
@@ -154,8 +156,10 @@ def main() -> None:
         for _, close in built.values():
             close()
         bare = max(rates["bare1"], rates["bareT"])
-        print(f"{n:>3} {rates['bare1']:>11.0f} {rates['bareT']:>11.0f} {rates['vector']:>9.0f} {rates['rollout']:>9.0f} "
-              f"{rates['vector'] / bare:>12.2f} {rates['rollout'] / bare:>13.2f}")
+        print(
+            f"{n:>3} {rates['bare1']:>11.0f} {rates['bareT']:>11.0f} {rates['vector']:>9.0f} {rates['rollout']:>9.0f} "
+            f"{rates['vector'] / bare:>12.2f} {rates['rollout'] / bare:>13.2f}"
+        )
 
 
 if __name__ == "__main__":

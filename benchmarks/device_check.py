@@ -50,15 +50,20 @@ def agent_on(device: str, policy: str, algo: str = "gisd", precision: str = "fp3
 
 def batch_on(device: str, n: int = 256, seed: int = 0) -> dict:
     g = torch.Generator().manual_seed(seed)
-    b = {"obs": torch.randn(n, 29, generator=g), "next_obs": torch.randn(n, 29, generator=g),
-         "action": torch.rand(n, 8, generator=g) * 2 - 1,
-         "skill": torch.nn.functional.normalize(torch.randn(n, 2, generator=g), dim=-1)}
+    b = {
+        "obs": torch.randn(n, 29, generator=g),
+        "next_obs": torch.randn(n, 29, generator=g),
+        "action": torch.rand(n, 8, generator=g) * 2 - 1,
+        "skill": torch.nn.functional.normalize(torch.randn(n, 2, generator=g), dim=-1),
+    }
     return {k: v.to(device) for k, v in b.items()}
 
 
 def symmetry_errors(agent, device: str) -> dict[str, float]:
     sym = ant_symmetry()
-    return agent_symmetry_errors(agent, sym, FourierSpace.from_spec(sym.group, "rot1").representation, batch_on(device, 64, seed=99))
+    return agent_symmetry_errors(
+        agent, sym, FourierSpace.from_spec(sym.group, "rot1").representation, batch_on(device, 64, seed=99)
+    )
 
 
 def check_symmetry_on_device(device: str) -> bool:
@@ -70,10 +75,16 @@ def check_symmetry_on_device(device: str) -> bool:
             for i in range(5):
                 agent.update(batch_on(device, seed=i))
             e = symmetry_errors(agent, device)
-            good = e["phi"] < 1e-5 and e["reward"] < 1e-5 and (policy != "equivariant" or (e["log_prob"] < 1e-4 and e["critic"] < 1e-4))
+            good = (
+                e["phi"] < 1e-5
+                and e["reward"] < 1e-5
+                and (policy != "equivariant" or (e["log_prob"] < 1e-4 and e["critic"] < 1e-4))
+            )
             ok &= good
-            say(f"   {policy:11s} {precision}: φ {e['phi']:.1e}, reward {e['reward']:.1e}, log π {e['log_prob']:.1e}, "
-                f"Q {e['critic']:.1e}   {'PASS' if good else 'FAIL'}")
+            say(
+                f"   {policy:11s} {precision}: φ {e['phi']:.1e}, reward {e['reward']:.1e}, log π {e['log_prob']:.1e}, "
+                f"Q {e['critic']:.1e}   {'PASS' if good else 'FAIL'}"
+            )
     return ok
 
 
@@ -86,16 +97,23 @@ def check_cpu_agreement(device: str) -> bool:
             agent = agent_on(where, policy, algo)
             b = batch_on(where)
             with torch.no_grad():
-                fwd = {"phi": agent.phi(b["obs"]), "actor mean": agent.actor(b["obs"], b["skill"])[0],
-                       "Q": agent.critic1(b["obs"], b["skill"], b["action"])}
+                fwd = {
+                    "phi": agent.phi(b["obs"]),
+                    "actor mean": agent.actor(b["obs"], b["skill"])[0],
+                    "Q": agent.critic1(b["obs"], b["skill"], b["action"]),
+                }
             logged = agent.update(b)
             fwd.update({k: logged[k] for k in ("loss/phi", "loss/dual", "phi_step", "reward")})
             outs.append({k: v.detach().double().cpu() for k, v in fwd.items()})
-        worst = {k: float((outs[0][k] - outs[1][k]).abs().max() / outs[0][k].abs().max().clamp_min(1e-3)) for k in outs[0]}
+        worst = {
+            k: float((outs[0][k] - outs[1][k]).abs().max() / outs[0][k].abs().max().clamp_min(1e-3)) for k in outs[0]
+        }
         good = max(worst.values()) < 1e-4
         ok &= good
-        say(f"   {algo}/{policy}: largest relative difference {max(worst.values()):.1e} ({max(worst, key=worst.get)})"
-            f"   {'PASS' if good else 'FAIL'}")
+        say(
+            f"   {algo}/{policy}: largest relative difference {max(worst.values()):.1e} ({max(worst, key=worst.get)})"
+            f"   {'PASS' if good else 'FAIL'}"
+        )
     return ok
 
 
@@ -121,8 +139,10 @@ def check_speed(device: str) -> bool:
             t_dev = time_update(agent_on(device, policy, algo, precision, hidden=(1024, 1024)), device)
             t_cpu = time_update(agent_on("cpu", policy, algo, precision, hidden=(1024, 1024)), "cpu", n=3)
             base = base or t_dev
-            say(f"   {algo:5s} {policy:11s} {precision}: {t_dev * 1e3:7.2f} ms on {device} ({t_dev / base:4.2f}x METRA), "
-                f"{t_cpu * 1e3:7.1f} ms on the CPU ({t_cpu / t_dev:5.1f}x)")
+            say(
+                f"   {algo:5s} {policy:11s} {precision}: {t_dev * 1e3:7.2f} ms on {device} ({t_dev / base:4.2f}x METRA), "
+                f"{t_cpu * 1e3:7.1f} ms on the CPU ({t_cpu / t_dev:5.1f}x)"
+            )
     return True
 
 
@@ -132,8 +152,10 @@ def check_rendering() -> bool:
     say(f"4. pixel Quadruped, MUJOCO_GL={os.environ.get('MUJOCO_GL', '(unset)')}")
     t0 = time.perf_counter()
     report = check_symmetry("quadruped", samples=8, reset_samples=50)
-    say(f"   mirror check: {'PASS' if report.ok else 'FAIL ' + ', '.join(report.failing_elements())} "
-        f"({time.perf_counter() - t0:.1f} s)")
+    say(
+        f"   mirror check: {'PASS' if report.ok else 'FAIL ' + ', '.join(report.failing_elements())} "
+        f"({time.perf_counter() - t0:.1f} s)"
+    )
     return report.ok
 
 
@@ -147,8 +169,12 @@ def main() -> int:
     torch.backends.cudnn.allow_tf32 = False
     where = torch.cuda.get_device_name(torch.device(args.device)) if args.device.startswith("cuda") else "CPU"
     say(f"torch {torch.__version__}, device {args.device} ({where})")
-    parts = {"symmetry": lambda: check_symmetry_on_device(args.device), "agreement": lambda: check_cpu_agreement(args.device),
-             "speed": lambda: check_speed(args.device), "rendering": check_rendering}
+    parts = {
+        "symmetry": lambda: check_symmetry_on_device(args.device),
+        "agreement": lambda: check_cpu_agreement(args.device),
+        "speed": lambda: check_speed(args.device),
+        "rendering": check_rendering,
+    }
     ok = True
     for name, run in parts.items():
         if name in args.skip:

@@ -74,13 +74,17 @@ class NaiveMetra:
 
     def act(self, obs: np.ndarray, z: np.ndarray) -> np.ndarray:
         with torch.no_grad():
-            mean, log_std = self.actor(torch.as_tensor(obs[None], dtype=torch.float32, device=self.device),
-                                       torch.as_tensor(z[None], device=self.device))
+            mean, log_std = self.actor(
+                torch.as_tensor(obs[None], dtype=torch.float32, device=self.device),
+                torch.as_tensor(z[None], device=self.device),
+            )
             return torch.tanh(mean + log_std.exp() * torch.randn_like(mean))[0].cpu().numpy()
 
     def update(self, batch: dict) -> None:
-        obs, next_obs, action, z = (torch.as_tensor(batch[k], dtype=torch.float32, device=self.device)
-                                    for k in ("obs", "next_obs", "action", "skill"))
+        obs, next_obs, action, z = (
+            torch.as_tensor(batch[k], dtype=torch.float32, device=self.device)
+            for k in ("obs", "next_obs", "action", "skill")
+        )
         if "done" in batch:
             done = torch.as_tensor(batch["done"], dtype=torch.float32, device=self.device).reshape(len(obs))
         else:
@@ -103,7 +107,10 @@ class NaiveMetra:
             next_action, next_log_prob = sample_tanh_normal(*self.actor(next_obs, z))
             next_q = torch.min(self.target_qf1(next_obs, z, next_action), self.target_qf2(next_obs, z, next_action))
             target = reward + self.discount * (1.0 - done) * (next_q - alpha * next_log_prob)
-        qf_loss = 0.5 * ((self.qf1(obs, z, action) - target) ** 2).mean() + 0.5 * ((self.qf2(obs, z, action) - target) ** 2).mean()
+        qf_loss = (
+            0.5 * ((self.qf1(obs, z, action) - target) ** 2).mean()
+            + 0.5 * ((self.qf2(obs, z, action) - target) ** 2).mean()
+        )
         self.step("qf", qf_loss)
 
         # the actor, then α

@@ -164,7 +164,9 @@ class TripodEnv(gym.Env):
     def __init__(self):
         inf = np.full(NUM_LEGS, np.inf, dtype=np.float32)
         angle = np.full(NUM_LEGS, MAX_ANGLE, dtype=np.float32)
-        self.observation_space = gym.spaces.Box(np.concatenate([-inf, -angle]), np.concatenate([inf, angle]), dtype=np.float32)
+        self.observation_space = gym.spaces.Box(
+            np.concatenate([-inf, -angle]), np.concatenate([inf, angle]), dtype=np.float32
+        )
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2 * NUM_LEGS,), dtype=np.float32)
         self._state = np.zeros(2 * NUM_LEGS)
         self.symmetry = tripod_symmetry()

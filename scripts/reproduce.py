@@ -30,8 +30,22 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = ROOT / "docs" / "results" / "reproduce"
-COMMAND = ["gisd", "train", "--preset", "arena-gisd", "--steps", "4800", "--seed", "0", "--device", "cpu",
-           "--set", "threads=1", "eval_every=1", "--no-progress"]
+COMMAND = [
+    "gisd",
+    "train",
+    "--preset",
+    "arena-gisd",
+    "--steps",
+    "4800",
+    "--seed",
+    "0",
+    "--device",
+    "cpu",
+    "--set",
+    "threads=1",
+    "eval_every=1",
+    "--no-progress",
+]
 TIMING_COLUMNS = ("sps", "wall_time")
 COMMITTED = ("metrics.csv", "config.json", "provenance.json")
 # BLAS and OpenMP pools are sized from these before torch starts; one thread keeps every reduction in one order
@@ -56,9 +70,15 @@ class Difference:
     epoch: str | None = None
 
     def __str__(self) -> str:
-        where = "the header" if self.line == 1 else f"row {self.line - 1}" + (f" (epoch {self.epoch})" if self.epoch else "")
-        return (f"first difference at line {self.line}, {where}, column {self.column}: "
-                f"committed {_shown(self.expected)}, rerun {_shown(self.actual)}")
+        where = (
+            "the header"
+            if self.line == 1
+            else f"row {self.line - 1}" + (f" (epoch {self.epoch})" if self.epoch else "")
+        )
+        return (
+            f"first difference at line {self.line}, {where}, column {self.column}: "
+            f"committed {_shown(self.expected)}, rerun {_shown(self.actual)}"
+        )
 
 
 def _shown(cell: str | None) -> str:
@@ -91,7 +111,9 @@ def provenance_changes(committed: dict | None, rerun: dict | None) -> list[str]:
     if not committed or not rerun:
         return ["no provenance.json to compare"]
     keys = [k for k in committed if k not in ("recorded_at", "resumes")]
-    return [f"{k}: {committed.get(k)!r} committed, {rerun.get(k)!r} here" for k in keys if committed.get(k) != rerun.get(k)]
+    return [
+        f"{k}: {committed.get(k)!r} committed, {rerun.get(k)!r} here" for k in keys if committed.get(k) != rerun.get(k)
+    ]
 
 
 def train(out: Path) -> None:

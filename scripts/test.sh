@@ -5,4 +5,6 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install-system-deps.sh
 python -m pip install -q "torch==2.13.0" -e ".[test,ray]"
+python -m ruff format --check src tests benchmarks scripts examples
+python -m ruff check src tests benchmarks scripts examples
 exec python -m pytest -q "$@"

@@ -26,9 +26,12 @@ def small_agent(policy="equivariant", algo="gisd", hidden=(32, 32), **over):
 
 def random_batch(n, skill_dim, seed=0):
     g = torch.Generator().manual_seed(seed)
-    return {"obs": torch.randn(n, 29, generator=g), "next_obs": torch.randn(n, 29, generator=g),
-            "action": torch.rand(n, 8, generator=g) * 2 - 1,
-            "skill": torch.nn.functional.normalize(torch.randn(n, skill_dim, generator=g), dim=-1)}
+    return {
+        "obs": torch.randn(n, 29, generator=g),
+        "next_obs": torch.randn(n, 29, generator=g),
+        "action": torch.rand(n, 8, generator=g) * 2 - 1,
+        "skill": torch.nn.functional.normalize(torch.randn(n, skill_dim, generator=g), dim=-1),
+    }
 
 
 def randomise(module, seed=1):
@@ -72,8 +75,11 @@ def test_actor_and_critics_stay_symmetric_after_training_steps(policy):
     space = FourierSpace.from_spec(sym.group, "rot1")
     with torch.no_grad():
         q = agent.target(batch["obs"], batch["skill"], batch["action"])
-        gq = agent.target(act(sym.obs_rep, g, batch["obs"]), act(space.representation, g, batch["skill"]),
-                           act(sym.action_rep, g, batch["action"]))
+        gq = agent.target(
+            act(sym.obs_rep, g, batch["obs"]),
+            act(space.representation, g, batch["skill"]),
+            act(sym.action_rep, g, batch["action"]),
+        )
     tol = 1e-4 if policy == "equivariant" else None
     if tol is not None:
         assert float((q - gq).abs().max()) < tol

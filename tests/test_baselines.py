@@ -76,8 +76,10 @@ class _Hidden(_Bare):
         return super().reset(seed=seed)[0], {}
 
 
-@pytest.fixture(params=[(_Bare, "declares no symmetry, so no skill space"), (_Hidden, r"reports no \(x, y\)")],
-                ids=["no skill space", "no xy"])
+@pytest.fixture(
+    params=[(_Bare, "declares no symmetry, so no skill space"), (_Hidden, r"reports no \(x, y\)")],
+    ids=["no skill space", "no xy"],
+)
 def undefined_env(request, monkeypatch):
     cls, reason = request.param
     gid = f"gisd-test/{cls.__name__}-v0"

@@ -30,8 +30,12 @@ def metra_agent():
 def batch(seed, done=None):
     g = torch.Generator().manual_seed(seed)
     z = torch.nn.functional.normalize(torch.randn(32, 2, generator=g), dim=-1)
-    out = {"obs": torch.randn(32, 29, generator=g), "next_obs": torch.randn(32, 29, generator=g),
-           "action": torch.rand(32, 8, generator=g) * 2 - 1, "skill": z}
+    out = {
+        "obs": torch.randn(32, 29, generator=g),
+        "next_obs": torch.randn(32, 29, generator=g),
+        "action": torch.rand(32, 8, generator=g) * 2 - 1,
+        "skill": z,
+    }
     if done is not None:
         out["done"] = done
     return out
@@ -43,8 +47,14 @@ def every_third_step_terminal():
 
 def pairs(agent, naive):
     (q1, q2), (t1, t2) = split_twin(agent.critic), split_twin(agent.target)
-    return [(agent.phi, naive.phi), (agent.actor, naive.actor), (q1, naive.qf1), (q2, naive.qf2),
-            (t1, naive.target_qf1), (t2, naive.target_qf2)]
+    return [
+        (agent.phi, naive.phi),
+        (agent.actor, naive.actor),
+        (q1, naive.qf1),
+        (q2, naive.qf2),
+        (t1, naive.target_qf1),
+        (t2, naive.target_qf2),
+    ]
 
 
 def assert_same_step(agent, naive):
@@ -95,8 +105,10 @@ def naive_after_one_step(done=None, discount=None):
 
 def naive_parameters(naive):
     nets = (naive.phi, naive.actor, naive.qf1, naive.qf2, naive.target_qf1, naive.target_qf2)
-    return [p.detach().clone() for net in nets for p in net.parameters()] + [naive.log_dual_lam.detach().clone(),
-                                                                          naive.log_alpha.detach().clone()]
+    return [p.detach().clone() for net in nets for p in net.parameters()] + [
+        naive.log_dual_lam.detach().clone(),
+        naive.log_alpha.detach().clone(),
+    ]
 
 
 def test_a_batch_without_terminal_flags_bootstraps_everywhere():

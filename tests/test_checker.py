@@ -35,7 +35,9 @@ def broken_ant(state_gen, action_gen, group=C4, dense_state=None):
         state_rep = signed_permutation_representation(group, [state_gen], name="broken_state")
     action_rep = signed_permutation_representation(group, [action_gen], name="broken_action")
     groups = ant_symmetry().state_groups
-    symmetry = Symmetry(group, action_rep=action_rep, state_rep=state_rep, obs_rep=state_rep, state_groups=groups, obs_groups=groups)
+    symmetry = Symmetry(
+        group, action_rep=action_rep, state_rep=state_rep, obs_rep=state_rep, state_groups=groups, obs_groups=groups
+    )
     return AntEnv(symmetry=symmetry)
 
 
@@ -79,7 +81,10 @@ def test_swapping_two_legs_is_flagged():
     for k, nxt in cycle.items():
         for offset in (0, 14):
             state[0][hips[k] + offset], state[1][hips[k] + offset] = hips[nxt] + offset, 1
-            state[0][hips[k] + 1 + offset], state[1][hips[k] + 1 + offset] = hips[nxt] + 1 + offset, s[k - 1] * s[nxt - 1]
+            state[0][hips[k] + 1 + offset], state[1][hips[k] + 1 + offset] = (
+                hips[nxt] + 1 + offset,
+                s[k - 1] * s[nxt - 1],
+            )
     act_hip = {4: 0, 1: 2, 2: 4, 3: 6}  # actuator order of ant.xml
     action = ([0] * 8, [1] * 8)
     for k, nxt in cycle.items():

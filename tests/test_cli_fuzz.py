@@ -37,8 +37,15 @@ from gisd.training.trainer import Trainer
 
 torch.set_num_threads(1)
 
-TINY_SET = ["hidden=16,16", "learning_starts=800", "grad_steps=4", "eval_every=1", "eval_skills=4",
-            "checkpoint_every=1", "partial_free_hidden=8"]
+TINY_SET = [
+    "hidden=16,16",
+    "learning_starts=800",
+    "grad_steps=4",
+    "eval_every=1",
+    "eval_skills=4",
+    "checkpoint_every=1",
+    "partial_free_hidden=8",
+]
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 EXAMPLES_PER_COMMAND = int(os.environ.get("GISD_FUZZ_EXAMPLES", 120))  # more for a deeper search
 EXAMPLE_TIME_LIMIT_S = 15  # an example running longer has found work that is not bounded
@@ -78,7 +85,9 @@ COMMAND_NAMES = list(subcommands())
 
 def test_every_registered_command_is_fuzzed():
     assert len(COMMAND_NAMES) == len(commands.COMMANDS)
-    assert set(COMMAND_NAMES) <= set(LONG_WORK), f"say where the long work of {set(COMMAND_NAMES) - set(LONG_WORK)} begins"
+    assert set(COMMAND_NAMES) <= set(LONG_WORK), (
+        f"say where the long work of {set(COMMAND_NAMES) - set(LONG_WORK)} begins"
+    )
 
 
 # ---------------------------------------------------------------- the folders bad and good paths point at
@@ -90,11 +99,29 @@ def folders(tmp_path_factory):
     runs = root / "runs"
     run = runs / "arena-run"
     with contextlib.redirect_stdout(io.StringIO()):
-        assert main(["train", "--env", "arena", "--device", "cpu", "--no-progress", "--steps", "800", "--out", str(run),
-                     "--set", *TINY_SET]) == 0
+        assert (
+            main(
+                [
+                    "train",
+                    "--env",
+                    "arena",
+                    "--device",
+                    "cpu",
+                    "--no-progress",
+                    "--steps",
+                    "800",
+                    "--out",
+                    str(run),
+                    "--set",
+                    *TINY_SET,
+                ]
+            )
+            == 0
+        )
     ant_run = runs / "ant-run"  # untrained (epoch 0): downstream tasks need Ant skills
-    ant = preset("ant-gisd").override(steps=200, num_envs=1, hidden=(16, 16), partial_free_hidden=(8,), buffer_size=400,
-                                       device="cpu", progress=False)
+    ant = preset("ant-gisd").override(
+        steps=200, num_envs=1, hidden=(16, 16), partial_free_hidden=(8,), buffer_size=400, device="cpu", progress=False
+    )
     trainer = Trainer(ant, ant_run)
     trainer.save_checkpoint()
     trainer.close()
@@ -106,8 +133,20 @@ def folders(tmp_path_factory):
 
 def path_values(f) -> list[str]:
     root = f["root"]
-    return [str(f["run"]), str(f["ant_run"]), str(f["runs"]), str(root / "empty"), str(root / "missing"),
-            str(root / "a-file"), str(root / "a-file" / "below"), "/dev/full/run", "/proc/gisd-run", "/dev/full", "", "runs/x"]
+    return [
+        str(f["run"]),
+        str(f["ant_run"]),
+        str(f["runs"]),
+        str(root / "empty"),
+        str(root / "missing"),
+        str(root / "a-file"),
+        str(root / "a-file" / "below"),
+        "/dev/full/run",
+        "/proc/gisd-run",
+        "/dev/full",
+        "",
+        "runs/x",
+    ]
 
 
 # ---------------------------------------------------------------- values drawn from the real option set
@@ -146,8 +185,25 @@ def set_items(config_cls):
             return mostly(FLOATS)
         if name == "env":
             return ENV_NAMES
-        return mostly(st.sampled_from(["gisd", "metra", "plain", "partial", "equivariant", "mean", "sum", "orbit",
-                                       "none", "preset", "rot1", "ant-multigoal", "cpu"]))
+        return mostly(
+            st.sampled_from(
+                [
+                    "gisd",
+                    "metra",
+                    "plain",
+                    "partial",
+                    "equivariant",
+                    "mean",
+                    "sum",
+                    "orbit",
+                    "none",
+                    "preset",
+                    "rot1",
+                    "ant-multigoal",
+                    "cpu",
+                ]
+            )
+        )
 
     named = st.sampled_from(sorted(fields)).flatmap(lambda k: value(k).map(lambda v: f"{k}={v}"))
     return mostly(named, st.one_of(GARBAGE, st.sampled_from(["lr", "=3", "bogus=1", "hidden=", "seed=-1"])))
@@ -171,9 +227,14 @@ def values_for(action: argparse.Action, command: str, f):
         return mostly(FLOATS)
     if dest == "overrides":
         return set_items(downstream_config() if command == "downstream" else Config)
-    named = {"env": ENV_NAMES, "preset": st.sampled_from(list(PRESETS)), "irreps": IRREPS, "device": DEVICES,
-             "levels": st.sampled_from(["100,300", "0", "-1", "a,b", "", "50"]),
-             "ray": st.sampled_from(["", "bogus:1", "127.0.0.1:1"])}
+    named = {
+        "env": ENV_NAMES,
+        "preset": st.sampled_from(list(PRESETS)),
+        "irreps": IRREPS,
+        "device": DEVICES,
+        "levels": st.sampled_from(["100,300", "0", "-1", "a,b", "", "50"]),
+        "ray": st.sampled_from(["", "bogus:1", "127.0.0.1:1"]),
+    }
     return mostly(named[dest]) if dest in named else GARBAGE
 
 
@@ -206,8 +267,11 @@ def near_valid_lines(draw, command: str, f) -> list[str]:
         op = draw(st.sampled_from(["swap", "swap", "add", "add", "drop"])) if len(groups) > 1 else "add"
         if op == "add":
             a = draw(st.sampled_from(optional))
-            values = [] if a.nargs == 0 else draw(st.lists(values_for(a, command, f), min_size=1,
-                                                           max_size=1 if a.nargs is None else 3))
+            values = (
+                []
+                if a.nargs == 0
+                else draw(st.lists(values_for(a, command, f), min_size=1, max_size=1 if a.nargs is None else 3))
+            )
             groups.append([draw(st.sampled_from(a.option_strings)), *values])
         elif op == "drop":
             del groups[draw(st.integers(1, len(groups) - 1))]
@@ -286,7 +350,9 @@ def check_outcome(args: list[str], code, stdout: str, stderr: str) -> None:
         assert stdout.strip() and not stderr.strip(), f"{shown}\n{stderr}"
         return
     if code == 1 and args[0] == "train":  # the numerical guard: a diverging run (lr=1e30) stops with code 1
-        assert re.fullmatch(r"gisd train: stopped: non-finite .* at env step \d+.*", stderr.strip()), f"{shown}\n{stderr}"
+        assert re.fullmatch(r"gisd train: stopped: non-finite .* at env step \d+.*", stderr.strip()), (
+            f"{shown}\n{stderr}"
+        )
         return
     assert code in (0, 2, None), f"{shown}: exit code {code}\n{stderr}"
     if code == 2:
@@ -337,8 +403,13 @@ def test_random_command_lines_give_no_traceback_and_exit_0_or_2(command, folders
     monkeypatch.chdir(tmp_path)  # default run folders (runs/…) land here
     serial = iter(range(10**9))
 
-    @settings(max_examples=EXAMPLES_PER_COMMAND, deadline=None, derandomize=True, database=None,
-              suppress_health_check=list(HealthCheck))
+    @settings(
+        max_examples=EXAMPLES_PER_COMMAND,
+        deadline=None,
+        derandomize=True,
+        database=None,
+        suppress_health_check=list(HealthCheck),
+    )
     @given(command_lines(command, folders))
     def fuzz(args):
         args = concrete(args, folders, next(serial))
@@ -350,8 +421,10 @@ def test_random_command_lines_give_no_traceback_and_exit_0_or_2(command, folders
         OUTCOMES[command, code] += 1
 
     fuzz()
-    print(f"{command}: {sum(n for (c, _), n in OUTCOMES.items() if c == command)} command lines, outcomes "
-          f"{ {k: n for (c, k), n in OUTCOMES.items() if c == command} }")
+    print(
+        f"{command}: {sum(n for (c, _), n in OUTCOMES.items() if c == command)} command lines, outcomes "
+        f"{ {k: n for (c, k), n in OUTCOMES.items() if c == command} }"
+    )
 
 
 # ---------------------------------------------------------------- a handful through the real entry point
@@ -366,20 +439,33 @@ def test_a_handful_of_command_lines_through_the_real_entry_point(folders):
         (["train", *tiny, "lr=inf", "--out", str(fresh / "sub-inf")], 2, "expected a finite number", False),
         (["eval", str(folders["root"] / "missing")], 2, "missing", False),
         (["--debug", "train", *tiny, "--steps", "800", "--out", "/dev/full/run"], 1, "Traceback", False),
-        (["check-symmetry", "--env", "arena", "--samples", "2", "--reset-samples", "0"], 2,
-         "gisd check-symmetry: error: No space left on device", True),
+        (
+            ["check-symmetry", "--env", "arena", "--samples", "2", "--reset-samples", "0"],
+            2,
+            "gisd check-symmetry: error: No space left on device",
+            True,
+        ),
     ]
     procs = []
     with open("/dev/full", "w") as full:
         for args, *_, to_full in cases:
-            procs.append(subprocess.Popen([sys.executable, "-m", "gisd.cli", *args], stdout=full if to_full else subprocess.PIPE,
-                                          stderr=subprocess.PIPE, text=True, env=ENV))
+            procs.append(
+                subprocess.Popen(
+                    [sys.executable, "-m", "gisd.cli", *args],
+                    stdout=full if to_full else subprocess.PIPE,
+                    stderr=subprocess.PIPE,
+                    text=True,
+                    env=ENV,
+                )
+            )
         for (args, expected, text, _), proc in zip(cases, procs):
             stdout, stderr = proc.communicate(timeout=180)
             stdout = stdout or ""
             if args[0] != "--debug":
                 check_outcome(args, proc.returncode, stdout, stderr)
-            assert proc.returncode == expected and text in stdout + stderr, f"{args}: {proc.returncode}\n{stdout}\n{stderr}"
+            assert proc.returncode == expected and text in stdout + stderr, (
+                f"{args}: {proc.returncode}\n{stdout}\n{stderr}"
+            )
 
 
 # ---------------------------------------------------------------- named bad inputs for every command
@@ -412,12 +498,17 @@ def test_bad_folders_unknown_options_and_values_are_one_line_errors(command, fol
     root = folders["root"]
     line = minimal_lines(folders, fresh=str(root / "fresh" / f"minimal-{command}"))[command]
     bad_lines = [line + ["--bogus-option"], line + ["--help-me"], [command, "--env"]]
-    bad_lines += [line[:i] + [line[i] + "x"] + line[i + 1:] for i, a in enumerate(line) if a in ("arena", "gisd")]
+    bad_lines += [line[:i] + [line[i] + "x"] + line[i + 1 :] for i, a in enumerate(line) if a in ("arena", "gisd")]
     for slot in folder_slots(command, line):
-        for bad in (root / "missing-folder", root / "a-file", root / "a-file" / "below", Path("/dev/full/run"),
-                    Path("/proc/gisd-run")):
+        for bad in (
+            root / "missing-folder",
+            root / "a-file",
+            root / "a-file" / "below",
+            Path("/dev/full/run"),
+            Path("/proc/gisd-run"),
+        ):
             if line[slot - 1] != "--out" or bad != root / "missing-folder":  # a missing --out is created
-                bad_lines.append((line[:slot] + [str(bad)] + line[slot + 1:], str(bad)))
+                bad_lines.append((line[:slot] + [str(bad)] + line[slot + 1 :], str(bad)))
     for args in bad_lines:
         args, named = args if isinstance(args, tuple) else (args, "")
         code, stdout, stderr = run_in_process(args)

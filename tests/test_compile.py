@@ -16,9 +16,13 @@ def test_a_compiled_agent_takes_the_eager_update_and_keeps_its_state_dict():
     compiled = copy.deepcopy(eager)
     compile_networks(compiled)
     g = torch.Generator().manual_seed(0)
-    batch = {"obs": torch.randn(64, 2, generator=g) * 5, "next_obs": torch.randn(64, 2, generator=g) * 5,
-             "action": torch.rand(64, 2, generator=g) * 2 - 1, "done": torch.zeros(64),
-             "skill": torch.nn.functional.normalize(torch.randn(64, 2, generator=g), dim=-1)}
+    batch = {
+        "obs": torch.randn(64, 2, generator=g) * 5,
+        "next_obs": torch.randn(64, 2, generator=g) * 5,
+        "action": torch.rand(64, 2, generator=g) * 2 - 1,
+        "done": torch.zeros(64),
+        "skill": torch.nn.functional.normalize(torch.randn(64, 2, generator=g), dim=-1),
+    }
     torch.manual_seed(1)
     want = eager.update(batch)
     torch.manual_seed(1)

@@ -38,17 +38,43 @@ from gisd.training import checkpoint as ckpt
 
 torch.set_num_threads(1)
 
-TINY = ["--steps", "1600", "--set", "hidden=16,16", "learning_starts=800", "grad_steps=2", "eval_every=1", "eval_skills=4",
-        "num_envs=8", "partial_free_hidden=8", "buffer_size=1600", "--no-progress"]
-FAST = ["--steps", "400", "--no-progress", "--set", "num_envs=2", "hidden=16,16", "learning_starts=8", "grad_steps=2",
-        "batch_size=8", "eval_episodes=2", "transfer_episodes=2"]
+TINY = [
+    "--steps",
+    "1600",
+    "--set",
+    "hidden=16,16",
+    "learning_starts=800",
+    "grad_steps=2",
+    "eval_every=1",
+    "eval_skills=4",
+    "num_envs=8",
+    "partial_free_hidden=8",
+    "buffer_size=1600",
+    "--no-progress",
+]
+FAST = [
+    "--steps",
+    "400",
+    "--no-progress",
+    "--set",
+    "num_envs=2",
+    "hidden=16,16",
+    "learning_starts=8",
+    "grad_steps=2",
+    "batch_size=8",
+    "eval_episodes=2",
+    "transfer_episodes=2",
+]
 
 
 @pytest.fixture(scope="module")
 def skill_runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("skills")
     runs = {"gisd": root / "ant-gisd", "metra": root / "ant-metra"}
-    assert main(["train", "--env", "ant", "--algo", "gisd", "--policy", "equivariant", "--out", str(runs["gisd"]), *TINY]) == 0
+    assert (
+        main(["train", "--env", "ant", "--algo", "gisd", "--policy", "equivariant", "--out", str(runs["gisd"]), *TINY])
+        == 0
+    )
     assert main(["train", "--env", "ant", "--algo", "metra", "--out", str(runs["metra"]), *TINY]) == 0
     return runs
 
@@ -61,8 +87,23 @@ def read_csv(path):
 # ------------------------------------------------------------------ the command
 def test_downstream_over_gisd_skills_writes_metrics_transfer_and_the_fourier_figure(skill_runs, tmp_path):
     out = tmp_path / "ds"
-    assert main(["downstream", str(skill_runs["gisd"]), "--task", "ant-multigoal", "--out", str(out), "--goal-quadrant", "1",
-                 "--fourier-figure", *FAST]) == 0
+    assert (
+        main(
+            [
+                "downstream",
+                str(skill_runs["gisd"]),
+                "--task",
+                "ant-multigoal",
+                "--out",
+                str(out),
+                "--goal-quadrant",
+                "1",
+                "--fourier-figure",
+                *FAST,
+            ]
+        )
+        == 0
+    )
     for name in ("config.json", "metrics.csv", "highlevel.pt", "transfer.json", "fourier_skills.png"):
         assert (out / name).is_file(), name
     assert any((out / "tb").iterdir())
@@ -138,7 +179,9 @@ def test_the_semi_mdp_is_invariant_over_equivariant_skills(gisd_skills):
     sym, rep = envs.symmetry, gisd_skills.space.representation
     envs.reset([5, 5])
     u = envs.envs[0].unwrapped
-    u.goals = u.xy + np.array([[2.0, 1.0], [4.0, -3.0], [0.0, -6.0], [-5.0, -4.0]])  # the first goal within reach of the start
+    u.goals = u.xy + np.array(
+        [[2.0, 1.0], [4.0, -3.0], [0.0, -6.0], [-5.0, -4.0]]
+    )  # the first goal within reach of the start
     g = sym.group.generators[0]
     state = u.get_state()
     obs = envs.set_states([state, sym.act_state(g, state)])
@@ -163,9 +206,20 @@ def test_unit_skill_normalises_and_commutes_with_the_group():
 
 def test_the_high_level_agent_acts_with_unit_skills(gisd_skills):
     sym = multigoal_symmetry()
-    actor, critic = build_high_level(gym.spaces.Box(-np.inf, np.inf, (31,)), sym, 2, gisd_skills.space.representation, (16, 16))
-    agent = HighLevelSAC(actor, critic, skill_dim=2, lr=1e-3, discount=0.99, tau=0.005, alpha_init=0.1, target_entropy=-1.0,
-                         device=torch.device("cpu"))
+    actor, critic = build_high_level(
+        gym.spaces.Box(-np.inf, np.inf, (31,)), sym, 2, gisd_skills.space.representation, (16, 16)
+    )
+    agent = HighLevelSAC(
+        actor,
+        critic,
+        skill_dim=2,
+        lr=1e-3,
+        discount=0.99,
+        tau=0.005,
+        alpha_init=0.1,
+        target_entropy=-1.0,
+        device=torch.device("cpu"),
+    )
     for deterministic in (False, True):
         a, z = agent.act(np.random.default_rng(0).normal(size=(5, 31)) * 3, deterministic=deterministic)
         np.testing.assert_allclose(np.linalg.norm(z, axis=-1), 1.0, atol=1e-6)
@@ -268,16 +322,32 @@ def test_quadruped_goal_runs_over_a_pixel_skill_run(tmp_path):
 
     cfg = preset("quadruped-gisd").override(hidden=(16, 16), device="cpu")
     env = gym.make("gisd/Quadruped-v0")
-    agent = build_agent(cfg, env.observation_space.shape, env.action_space.shape[0], env.unwrapped.symmetry, torch.device("cpu"))
+    agent = build_agent(
+        cfg, env.observation_space.shape, env.action_space.shape[0], env.unwrapped.symmetry, torch.device("cpu")
+    )
     env.close()
     run = tmp_path / "quadruped-run"
     run.mkdir()
     cfg.save(run / "config.json")
-    ckpt.save_checkpoint(run / "ckpt_1.pt", {"agent": agent.training_state(), "epoch": 1, "env_steps": 0,
-                                             "config": cfg.to_dict()})
-    ds = Downstream(DownstreamConfig(run=str(run), task="quadruped-goal", steps=200, k=100, num_envs=1, hidden=(16, 16),
-                                     learning_starts=2, grad_steps=1, batch_size=2, eval_episodes=1, progress=False),
-                    tmp_path / "ds")
+    ckpt.save_checkpoint(
+        run / "ckpt_1.pt", {"agent": agent.training_state(), "epoch": 1, "env_steps": 0, "config": cfg.to_dict()}
+    )
+    ds = Downstream(
+        DownstreamConfig(
+            run=str(run),
+            task="quadruped-goal",
+            steps=200,
+            k=100,
+            num_envs=1,
+            hidden=(16, 16),
+            learning_starts=2,
+            grad_steps=1,
+            batch_size=2,
+            eval_episodes=1,
+            progress=False,
+        ),
+        tmp_path / "ds",
+    )
     assert ds.equivariant and ds.agent.skill_dim == 4
     last = ds.train()
     assert last["env_steps"] == 200 and "loss/critic" in last
@@ -312,9 +382,21 @@ def interrupt(ds, epoch: int, how: str):
 
 def small_config(skills, **changes):
     """Epochs of 400 steps (2 envs), checkpoints every 2 epochs, evaluations every 2."""
-    base = DownstreamConfig(run=str(skills.path), task="ant-multigoal", steps=2400, num_envs=2, hidden=(16, 16),
-                            learning_starts=8, grad_steps=2, batch_size=8, eval_every=2, eval_episodes=2,
-                            checkpoint_every=2, device="cpu", progress=False)
+    base = DownstreamConfig(
+        run=str(skills.path),
+        task="ant-multigoal",
+        steps=2400,
+        num_envs=2,
+        hidden=(16, 16),
+        learning_starts=8,
+        grad_steps=2,
+        batch_size=8,
+        eval_every=2,
+        eval_episodes=2,
+        checkpoint_every=2,
+        device="cpu",
+        progress=False,
+    )
     return dataclasses.replace(base, **changes)
 
 
@@ -394,8 +476,10 @@ def test_a_stopped_killed_and_resumed_run_writes_the_rows_of_an_uninterrupted_on
     # TensorBoard shows every epoch once, with the values of metrics.csv
     scalars = tensorboard_scalars(out, "return")
     assert sorted(scalars) == [400 * e for e in range(1, 7)]
-    assert all(len(v) == 1 and math.isclose(v[0], float(r["return"]), rel_tol=1e-6)
-               for (_, v), r in zip(sorted(scalars.items()), rows))
+    assert all(
+        len(v) == 1 and math.isclose(v[0], float(r["return"]), rel_tol=1e-6)
+        for (_, v), r in zip(sorted(scalars.items()), rows)
+    )
 
 
 def test_a_corrupted_newest_checkpoint_falls_back_to_the_previous_one(gisd_skills, tmp_path, capsys):
@@ -424,7 +508,9 @@ def test_a_corrupted_newest_checkpoint_falls_back_to_the_previous_one(gisd_skill
         Downstream(cfg, out, skills=gisd_skills, resume=True)
 
 
-def test_downstream_resume_refuses_another_config_and_continues_a_stopped_run(skill_runs, tmp_path, capsys, monkeypatch):
+def test_downstream_resume_refuses_another_config_and_continues_a_stopped_run(
+    skill_runs, tmp_path, capsys, monkeypatch
+):
     out = tmp_path / "ds"
     line = ["downstream", str(skill_runs["gisd"]), "--task", "ant-multigoal", "--out", str(out), "--no-progress"]
     collect = Downstream.collect_epoch
@@ -449,8 +535,12 @@ def test_downstream_resume_refuses_another_config_and_continues_a_stopped_run(sk
 
     with monkeypatch.context() as m:
         m.setattr("gisd.downstream.hierarchical.load_skill_run", no_work)
-        for extra, field in ((["--k", "10"], "k"), (["--set", "hidden=32,32"], "hidden"), (["--seed", "3"], "seed"),
-                             (["--goal-quadrant", "2"], "goal_quadrant")):
+        for extra, field in (
+            (["--k", "10"], "k"),
+            (["--set", "hidden=32,32"], "hidden"),
+            (["--seed", "3"], "seed"),
+            (["--goal-quadrant", "2"], "goal_quadrant"),
+        ):
             assert main([*line, "--resume", *extra]) == 2, extra
             err = capsys.readouterr().err.strip()
             assert len(err.splitlines()) == 1 and "was made with another config" in err and f"{field}: " in err, err
@@ -472,9 +562,14 @@ def test_downstream_resume_refuses_another_config_and_continues_a_stopped_run(sk
 def test_the_transition_buffer_comes_back_as_saved_or_in_order_at_another_capacity():
     def episodes(start, n):  # n transitions of one episode, numbered from `start`
         obs = [np.full((1, 3), start + h, np.float64) for h in range(n + 1)]
-        return SemiMDPEpisodes(obs=obs, actions=np.zeros((1, n, 2), np.float32), skills=np.zeros((1, n, 2), np.float32),
-                               rewards=np.arange(start, start + n, dtype=np.float64)[None], skill_trace=np.zeros((1, n, 2)),
-                               xy=np.zeros((1, n + 1, 2)))
+        return SemiMDPEpisodes(
+            obs=obs,
+            actions=np.zeros((1, n, 2), np.float32),
+            skills=np.zeros((1, n, 2), np.float32),
+            rewards=np.arange(start, start + n, dtype=np.float64)[None],
+            skill_trace=np.zeros((1, n, 2)),
+            xy=np.zeros((1, n + 1, 2)),
+        )
 
     buf = TransitionBuffer(5, np.zeros(3), 2)
     buf.add_episodes(episodes(0, 7))  # wrapped: slots hold 5, 6, 2, 3, 4

@@ -56,7 +56,9 @@ def test_the_model_is_gymnasiums_ant_as_metra_runs_it():
     base = env.unwrapped
     assert base.model.opt.timestep == 0.01 and FRAME_SKIP == 5 and base.dt == pytest.approx(0.05)
     assert env.spec.max_episode_steps == EPISODE_STEPS == 200
-    assert base.action_space.shape == (8,) and np.all(base.action_space.low == -1) and np.all(base.action_space.high == 1)
+    assert (
+        base.action_space.shape == (8,) and np.all(base.action_space.low == -1) and np.all(base.action_space.high == 1)
+    )
     assert base.observation_space.shape == (29,) and base.observation_space.dtype == np.float64
     obs, info = env.reset(seed=1)
     np.testing.assert_array_equal(obs, np.concatenate([base.data.qpos[:15], base.data.qvel[:14]]))
@@ -161,7 +163,10 @@ def test_ankle_signs_and_leg_order_follow_from_the_model_geometry():
             np.testing.assert_allclose(turn @ data.xaxis[a], sign * data.xaxis[b], atol=1e-12)
             # the joint ranges move with the sign: ankle 1's [30°, 70°] becomes ankle 2's [-70°, -30°]
             np.testing.assert_allclose(np.sort(sign * model.jnt_range[a]), model.jnt_range[b])
-            assert model.actuator_gear[actuated.index(f"{joint}_{k}"), 0] == model.actuator_gear[actuated.index(f"{joint}_{nxt}"), 0]
+            assert (
+                model.actuator_gear[actuated.index(f"{joint}_{k}"), 0]
+                == model.actuator_gear[actuated.index(f"{joint}_{nxt}"), 0]
+            )
 
 
 def test_one_step_is_equivariant_to_machine_precision():
@@ -219,9 +224,13 @@ def test_a_representation_of_the_wrong_size_raises_at_declaration_naming_both_si
     with pytest.raises(ValueError, match=r"action representation has size 7 but the action space has size 8"):
         AntEnv(symmetry=Symmetry(C4, action_rep=seven, state_rep=good.state_rep, obs_rep=good.obs_rep))
     short_obs = signed_permutation_representation(C4, [(list(range(28)), [1] * 28)])
-    with pytest.raises(ValueError, match=r"observation representation has size 28 but the observation space has size 29"):
+    with pytest.raises(
+        ValueError, match=r"observation representation has size 28 but the observation space has size 29"
+    ):
         AntEnv(symmetry=Symmetry(C4, action_rep=good.action_rep, state_rep=good.state_rep, obs_rep=short_obs))
-    with pytest.raises(ValueError, match=r"observation representation has size 29 but the observation space has size 31"):
+    with pytest.raises(
+        ValueError, match=r"observation representation has size 29 but the observation space has size 31"
+    ):
         AntMultiGoalsEnv(symmetry=good)
 
 

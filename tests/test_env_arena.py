@@ -95,7 +95,9 @@ def test_walls_are_never_entered():
 
 
 def test_a_point_rounding_left_inside_a_wall_is_put_back_on_its_face():
-    just_inside = np.array([[np.nextafter(4.0, 5.0), 3.5], [-3.5, np.nextafter(-4.0, -5.0)]])  # an ulp into R1, its turn
+    just_inside = np.array(
+        [[np.nextafter(4.0, 5.0), 3.5], [-3.5, np.nextafter(-4.0, -5.0)]]
+    )  # an ulp into R1, its turn
     np.testing.assert_array_equal(arena_move(just_inside, np.zeros((2, 2))), [[4.0, 3.5], [-3.5, -4.0]])
 
 
@@ -140,7 +142,10 @@ def test_random_policy_covers_a_fraction_of_what_navigation_reaches():
     for g in SYM.group:
         for j in range(12):
             lane, ring, turn = (-0.5, 0.5, 1.5, 2.5)[j % 4], 16.5 + (j // 4 + j) % 4, 1 if j % 2 == 0 else -1
-            waypoints = [SYM.act_state(g, np.array(w)) for w in [(3.5, lane), (ring, lane), (ring, turn * ring), (-ring, turn * ring)]]
+            waypoints = [
+                SYM.act_state(g, np.array(w))
+                for w in [(3.5, lane), (ring, lane), (ring, turn * ring), (-ring, turn * ring)]
+            ]
             p, k, path = np.zeros(2), 0, [np.zeros(2)]
             for _ in range(EPISODE_STEPS):
                 if k < len(waypoints) - 1 and np.abs(waypoints[k] - p).max() < 0.05:

@@ -72,7 +72,9 @@ def test_every_cell_is_reachable_and_every_dead_end_is_well_within_the_horizon()
                 dist[c] = dist[i, j] + 1
                 queue.append(c)
     assert set(dist) == FREE
-    far_ends = [max(dist[c] for c in dist if x0 <= c[0] < x1 and y0 <= c[1] < y1) for x0, x1, y0, y1 in DEAD_ENDS.astype(int)]
+    far_ends = [
+        max(dist[c] for c in dist if x0 <= c[0] < x1 and y0 <= c[1] < y1) for x0, x1, y0, y1 in DEAD_ENDS.astype(int)
+    ]
     assert max(far_ends) <= 0.6 * EPISODE_STEPS  # 63 to 93 steps: reachable at full speed with room to spare
     assert ENVS["maze"][2] == EPISODE_STEPS <= 200
 

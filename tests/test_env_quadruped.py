@@ -108,7 +108,9 @@ def test_the_mirrored_configuration_puts_every_body_at_its_partners_mirror_image
         positions.append(data.xpos.copy())
     for b in range(1, m.nbody):
         partner = m.body(_partner(m.body(b).name)).id
-        np.testing.assert_allclose(positions[1][partner], MIRROR_XY @ positions[0][b], atol=1e-12, err_msg=m.body(b).name)
+        np.testing.assert_allclose(
+            positions[1][partner], MIRROR_XY @ positions[0][b], atol=1e-12, err_msg=m.body(b).name
+        )
 
 
 # ------------------------------------------------------------------------------------------ dynamics
@@ -125,8 +127,12 @@ def test_the_actuator_filter_state_must_move_with_the_actuators(state_env):
     qvel_perm, qvel_signs = state_env.mirror["qvel"]
     physics_only = signed_permutation_representation(
         C2,
-        [(perm.tolist() + (qvel_perm + m.nq).tolist() + list(range(m.nq + m.nv, m.nq + m.nv + m.na)),
-          signs.tolist() + qvel_signs.tolist() + [1] * m.na)],
+        [
+            (
+                perm.tolist() + (qvel_perm + m.nq).tolist() + list(range(m.nq + m.nv, m.nq + m.nv + m.na)),
+                signs.tolist() + qvel_signs.tolist() + [1] * m.na,
+            )
+        ],
     )
     errors = []
     for state in visited_states(state_env, 4):
@@ -274,7 +280,7 @@ def test_goal_reward_is_one_per_step_within_the_radius_and_the_goal_mirrors_like
             near = state.copy()
             near[-2:] = env.data.qpos[:2] + [offset, 0.0]
             env.set_state(near)
-            _, reward, *_ , info = env.step(np.zeros(12))
+            _, reward, *_, info = env.step(np.zeros(12))
             rewards.append(reward)
             assert (reward == 1.0) == (info["distance"] <= GOAL_RADIUS)
         assert rewards == [1.0, 1.0, 0.0, 0.0]

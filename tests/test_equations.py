@@ -144,8 +144,13 @@ def test_bellman_target_bootstraps_the_soft_value_of_the_next_state():
 
 def test_bellman_target_drops_the_bootstrap_on_terminal_steps():
     """y = r + γ (1 − done)(min Q̄ − α log π): done = 1 leaves r, done = 0 and no flag bootstrap alike."""
-    args = (torch.tensor([1.0, 2.0, -0.5]), torch.tensor([3.0, -1.0, 4.0]), torch.tensor([0.5, -2.0, 1.0]),
-            torch.tensor(0.2), 0.9)
+    args = (
+        torch.tensor([1.0, 2.0, -0.5]),
+        torch.tensor([3.0, -1.0, 4.0]),
+        torch.tensor([0.5, -2.0, 1.0]),
+        torch.tensor(0.2),
+        0.9,
+    )
     bootstrap = [1.0 + 0.9 * (3.0 - 0.2 * 0.5), 2.0 + 0.9 * (-1.0 - 0.2 * -2.0), -0.5 + 0.9 * (4.0 - 0.2 * 1.0)]
     close(losses.bellman_target(*args, done=torch.tensor([0.0, 1.0, 0.0])), [bootstrap[0], 2.0, bootstrap[2]])
     close(losses.bellman_target(*args, done=torch.ones(3)), [1.0, 2.0, -0.5])
@@ -223,9 +228,13 @@ def random_batch(n, skill_dim, seed=0, center=None, scale=None):
     if center is not None:
         c, s = torch.as_tensor(center, dtype=torch.float32), torch.as_tensor(scale, dtype=torch.float32)
         obs, nxt = c + s * obs, c + s * nxt
-    return {"obs": obs, "next_obs": nxt, "action": torch.rand(n, 8, generator=g) * 2 - 1,
-            "skill": torch.nn.functional.normalize(torch.randn(n, skill_dim, generator=g), dim=-1),
-            "done": (torch.arange(n) % 5 == 4).float()}
+    return {
+        "obs": obs,
+        "next_obs": nxt,
+        "action": torch.rand(n, 8, generator=g) * 2 - 1,
+        "skill": torch.nn.functional.normalize(torch.randn(n, skill_dim, generator=g), dim=-1),
+        "done": (torch.arange(n) % 5 == 4).float(),
+    }
 
 
 @pytest.mark.parametrize("name", ["metra", "equivariant", "partial"])
@@ -262,8 +271,12 @@ def test_target_critics_compute_with_their_updated_parameters(name):
     fresh = copy.deepcopy(agent.critic)
     fresh.load_state_dict(agent.target.state_dict())
     with torch.no_grad():
-        torch.testing.assert_close(agent.target(batch["obs"], batch["skill"], batch["action"]),
-                                   fresh(batch["obs"], batch["skill"], batch["action"]), rtol=1e-6, atol=1e-6)
+        torch.testing.assert_close(
+            agent.target(batch["obs"], batch["skill"], batch["action"]),
+            fresh(batch["obs"], batch["skill"], batch["action"]),
+            rtol=1e-6,
+            atol=1e-6,
+        )
 
 
 # ------------------------------------------------------------------ orbit-averaged statistics
@@ -331,7 +344,9 @@ def ant_orbit_statistics_by_hand(mean, std):
 def test_ant_orbit_averaged_statistics_by_hand():
     """On the Ant's C4 action: rotated pairs lose their mean and share a variance, hips and ankles share theirs."""
     mean, std = observation_statistics("ant")
-    assert sorted(sum(map(list, ANT_ROTATED_PAIRS), []) + ANT_INVARIANT + sum(ANT_HIPS + ANT_ANKLES, [])) == list(range(29))
+    assert sorted(sum(map(list, ANT_ROTATED_PAIRS), []) + ANT_INVARIANT + sum(ANT_HIPS + ANT_ANKLES, [])) == list(
+        range(29)
+    )
     m, s = orbit_averaged_statistics(mean, std, ant_symmetry().obs_rep)
     hm, hs = ant_orbit_statistics_by_hand(mean, std)
     np.testing.assert_allclose(m, hm, rtol=1e-12, atol=1e-15)
@@ -340,8 +355,14 @@ def test_ant_orbit_averaged_statistics_by_hand():
 
 def orbit_agent(normalize_obs="orbit"):
     torch.manual_seed(0)
-    cfg = Config(env="ant", algo="gisd", policy="equivariant", normalize_obs=normalize_obs, hidden=(32, 32),
-                 partial_free_hidden=(16,))
+    cfg = Config(
+        env="ant",
+        algo="gisd",
+        policy="equivariant",
+        normalize_obs=normalize_obs,
+        hidden=(32, 32),
+        partial_free_hidden=(16,),
+    )
     return build_agent(cfg, (29,), 8, ant_symmetry(), torch.device("cpu"))
 
 
@@ -373,11 +394,22 @@ REGION = (-30.0, 30.0, -30.0, 30.0)
 ONE_CELL = 1 / 3600
 
 
-@pytest.mark.parametrize("point, frac", [
-    ((30.0, 0.0), 0.0), ((0.0, 30.0), 0.0), ((30.0, 30.0), 0.0), ((-30.001, 0.0), 0.0), ((0.0, -30.001), 0.0),
-    ((29.999, 0.0), ONE_CELL), ((0.0, 29.999), ONE_CELL), ((-30.0, 0.0), ONE_CELL), ((0.0, -30.0), ONE_CELL),
-    ((-30.0, -30.0), ONE_CELL), ((29.999, 29.999), ONE_CELL),
-])
+@pytest.mark.parametrize(
+    "point, frac",
+    [
+        ((30.0, 0.0), 0.0),
+        ((0.0, 30.0), 0.0),
+        ((30.0, 30.0), 0.0),
+        ((-30.001, 0.0), 0.0),
+        ((0.0, -30.001), 0.0),
+        ((29.999, 0.0), ONE_CELL),
+        ((0.0, 29.999), ONE_CELL),
+        ((-30.0, 0.0), ONE_CELL),
+        ((0.0, -30.0), ONE_CELL),
+        ((-30.0, -30.0), ONE_CELL),
+        ((29.999, 29.999), ONE_CELL),
+    ],
+)
 def test_region_coverage_counts_the_half_open_cells_of_the_region(point, frac):
     """[-30, 30)² holds the 3,600 cells floor(x), floor(y) ∈ {-30, …, 29}: cell 30 is outside."""
     assert coverage.region_coverage(np.array([point]), REGION) == frac

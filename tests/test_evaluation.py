@@ -23,8 +23,17 @@ from gisd.training.trainer import METRIC_FIELDS, Trainer, build_agent
 
 torch.set_num_threads(1)
 
-TINY = dict(steps=1600, hidden=(16, 16), learning_starts=800, grad_steps=2, eval_every=1, eval_skills=4,
-            partial_free_hidden=(8,), progress=False, device="cpu")
+TINY = dict(
+    steps=1600,
+    hidden=(16, 16),
+    learning_starts=800,
+    grad_steps=2,
+    eval_every=1,
+    eval_skills=4,
+    partial_free_hidden=(8,),
+    progress=False,
+    device="cpu",
+)
 
 
 def tiny_config(algo="gisd", **over):
@@ -56,10 +65,12 @@ def one_line_error(capsys, argv) -> str:
 
 # ------------------------------------------------------------------ coverage
 def test_coverage_counts_distinct_cells_and_the_region_fraction():
-    xy = np.array([
-        [[0.2, 0.3], [0.9, 0.9], [1.0, 0.0], [-0.5, 2.5]],  # cells (0, 0) twice, (1, 0), (-1, 2)
-        [[-0.01, -0.01], [-30.5, 29.9], [29.99, -30.0], [35.0, 0.0]],  # (-1, -1), (-31, 29), (29, -30), (35, 0)
-    ])
+    xy = np.array(
+        [
+            [[0.2, 0.3], [0.9, 0.9], [1.0, 0.0], [-0.5, 2.5]],  # cells (0, 0) twice, (1, 0), (-1, 2)
+            [[-0.01, -0.01], [-30.5, 29.9], [29.99, -30.0], [35.0, 0.0]],  # (-1, -1), (-31, 29), (29, -30), (35, 0)
+        ]
+    )
     m = coverage_metrics(xy, region=(-30.0, 30.0, -30.0, 30.0))
     assert m["coverage"] == 7
     assert m["coverage_frac"] == pytest.approx(5 / 3600)  # (-31, 29) and (35, 0) lie outside [-30, 30]²
@@ -70,7 +81,11 @@ def test_a_straight_skill_covers_one_cell_per_unit_and_a_full_sweep_the_whole_re
     line = np.stack([0.5 + np.arange(11.0), np.full(11, 0.5)], axis=-1)[None]
     assert coverage_metrics(line)["coverage"] == 11
     centres = np.stack(np.meshgrid(np.arange(-2, 2) + 0.5, np.arange(-2, 2) + 0.5), axis=-1).reshape(1, -1, 2)
-    assert coverage_metrics(centres, region=(-2.0, 2.0, -2.0, 2.0)) == {"coverage": 16, "coverage_frac": 1.0, "dead_ends": None}
+    assert coverage_metrics(centres, region=(-2.0, 2.0, -2.0, 2.0)) == {
+        "coverage": 16,
+        "coverage_frac": 1.0,
+        "dead_ends": None,
+    }
     one_end = np.array([[-2.0, -1.0, -2.0, -1.0], [5.0, 6.0, 5.0, 6.0]])  # a box the centres reach, one they do not
     assert coverage_metrics(centres, dead_ends=one_end)["dead_ends"] == 1
 
@@ -122,8 +137,24 @@ def test_orbit_horizon_must_fit_the_episode():
 # ------------------------------------------------------------------ gisd eval
 def test_eval_writes_its_files_and_reproduces_the_trainers_coverage(runs, tmp_path, capsys):
     out = tmp_path / "eval"
-    assert main(["eval", str(runs / "gisd"), "--skills", "4", "--orbit", "--horizon", "40", "--video", "--json",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                str(runs / "gisd"),
+                "--skills",
+                "4",
+                "--orbit",
+                "--horizon",
+                "40",
+                "--video",
+                "--json",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     printed = json.loads(capsys.readouterr().out)
     for name in ("skills.png", "phi.png", "video.gif", "orbit.png", "orbit.json", "eval.json"):
         assert (out / name).stat().st_size > 0, name
@@ -150,14 +181,35 @@ def test_eval_prints_a_summary_into_the_run_folder(runs, capsys):
 
 
 def test_the_skill_set_asymmetry_is_reported_where_the_z_indexed_orbit_error_is_undefined():
-    o = {"defined": False, "reason": "METRA's skills have dimension 3", "set_asymmetry_cells": 0.4,
-         "set_asymmetry_trajectories": 0.3, "set_skills": 48, "set_asymmetry_by_element": {}}
-    assert orbit_summary(o) == {"defined": False, "reason": o["reason"], "set_asymmetry_cells": 0.4,
-                                "set_asymmetry_trajectories": 0.3, "set_skills": 48}
+    o = {
+        "defined": False,
+        "reason": "METRA's skills have dimension 3",
+        "set_asymmetry_cells": 0.4,
+        "set_asymmetry_trajectories": 0.3,
+        "set_skills": 48,
+        "set_asymmetry_by_element": {},
+    }
+    assert orbit_summary(o) == {
+        "defined": False,
+        "reason": o["reason"],
+        "set_asymmetry_cells": 0.4,
+        "set_asymmetry_trajectories": 0.3,
+        "set_skills": 48,
+    }
 
 
-@pytest.mark.parametrize("damage", ["missing", "not a folder", "no config", "no checkpoint", "corrupted checkpoint",
-                                    "config of another env", "other env flag"])
+@pytest.mark.parametrize(
+    "damage",
+    [
+        "missing",
+        "not a folder",
+        "no config",
+        "no checkpoint",
+        "corrupted checkpoint",
+        "config of another env",
+        "other env flag",
+    ],
+)
 def test_eval_refuses_a_bad_run_folder_in_one_line(runs, tmp_path, capsys, damage):
     run = tmp_path / "run"
     argv = ["eval", str(run), "--skills", "2"]
@@ -179,9 +231,15 @@ def test_eval_refuses_a_bad_run_folder_in_one_line(runs, tmp_path, capsys, damag
     if damage == "other env flag":
         argv += ["--env", "ant"]
     err = one_line_error(capsys, argv)
-    expected = {"missing": "does not exist", "not a folder": "not a folder", "no config": "no config.json",
-                "no checkpoint": "no checkpoint", "corrupted checkpoint": "no readable checkpoint",
-                "config of another env": "mismatch", "other env flag": "mismatch"}[damage]
+    expected = {
+        "missing": "does not exist",
+        "not a folder": "not a folder",
+        "no config": "no config.json",
+        "no checkpoint": "no checkpoint",
+        "corrupted checkpoint": "no readable checkpoint",
+        "config of another env": "mismatch",
+        "other env flag": "mismatch",
+    }[damage]
     assert expected in err
 
 
@@ -207,11 +265,14 @@ def references(monkeypatch):
 
     def reference_coverage(env, skills=48, draws=10, seed=0):
         calls.append((env, skills, draws, seed))
-        return {"random": {"mean": 12.0, "std": 1.5, "frac_mean": 12 / 1600},
-                "straight-line": {"mean": np.float64(20.0), "std": 0.0, "frac_mean": 20 / 1600}}
+        return {
+            "random": {"mean": 12.0, "std": 1.5, "frac_mean": 12 / 1600},
+            "straight-line": {"mean": np.float64(20.0), "std": 0.0, "frac_mean": 20 / 1600},
+        }
 
-    monkeypatch.setitem(sys.modules, "gisd.evaluation.baselines",
-                        types.SimpleNamespace(reference_coverage=reference_coverage))
+    monkeypatch.setitem(
+        sys.modules, "gisd.evaluation.baselines", types.SimpleNamespace(reference_coverage=reference_coverage)
+    )
     return calls
 
 
@@ -220,7 +281,7 @@ def table(md: str, first: str) -> dict[str, list[str]]:
     lines = md.splitlines()
     start = next(i for i, line in enumerate(lines) if line.startswith(f"| {first} |"))
     rows = {}
-    for line in lines[start + 2:]:
+    for line in lines[start + 2 :]:
         if not line.startswith("|"):
             break
         cells = [c.strip() for c in line.strip("|").split("|")]
@@ -263,8 +324,10 @@ def test_report_tables_steps_to_levels_and_downstream_returns(tmp_path, capsys):
     assert cov[6] == "27.5 [20, 35]"
     assert table(md, "method")["arena metra"][4] == "7 (1 seed: no interval)"
     reach = table(md, "method | 20 cells")
-    assert reach["arena gisd-equivariant"][1:] == ["2,400 (2/2 seeds)",  # seed 0 at 3,200, seed 1 at 1,600
-                                                   "3,200 (1/2 seeds)"]  # 35 cells: only seed 1, at 3,200
+    assert reach["arena gisd-equivariant"][1:] == [
+        "2,400 (2/2 seeds)",  # seed 0 at 3,200, seed 1 at 1,600
+        "3,200 (1/2 seeds)",
+    ]  # 35 cells: only seed 1, at 3,200
     assert reach["arena metra"][1:] == ["not reached (0/1 seeds)"] * 2
     downstream = table(md, "method | downstream return (downstream-multigoal) [95 % CI]")
     assert downstream["arena gisd-equivariant"][1] == "1.5 (1 seed: no interval), 1/2 seeds"  # g0's
@@ -285,15 +348,24 @@ def test_report_tests_gisd_against_metra_and_reads_the_skill_set_asymmetry(tmp_p
         fake_run(tmp_path / f"m{seed}", "metra", seed, [m - 5, m])
         for run, cells in ((f"g{seed}", 0.0), (f"m{seed}", 0.2 + 0.01 * seed)):
             (tmp_path / run / "eval").mkdir()
-            orbit = {"defined": True, "orbit_error": 0.0 if run[0] == "g" else 1.2, "summary_step": 100,
-                     "set_asymmetry_cells": cells, "set_asymmetry_trajectories": cells / 2}
+            orbit = {
+                "defined": True,
+                "orbit_error": 0.0 if run[0] == "g" else 1.2,
+                "summary_step": 100,
+                "set_asymmetry_cells": cells,
+                "set_asymmetry_trajectories": cells / 2,
+            }
             (tmp_path / run / "eval" / "orbit.json").write_text(json.dumps(orbit))
     write_report(tmp_path, references=False)
     md = (tmp_path / "report.md").read_text()
     tests = [row for row in md.splitlines() if row.startswith("| arena gisd-equivariant vs arena metra |")]
     measures = {cells[1]: cells for cells in ([c.strip() for c in row.strip("|").split("|")] for row in tests)}
-    assert set(measures) == {"final coverage (cells)", "AUC (cells)", "skill-set asymmetry, cells",
-                             "skill-set asymmetry, trajectories"}
+    assert set(measures) == {
+        "final coverage (cells)",
+        "AUC (cells)",
+        "skill-set asymmetry, cells",
+        "skill-set asymmetry, trajectories",
+    }
     final = measures["final coverage (cells)"]
     assert final[2] == "21" and final[3] == "3 vs 3"
     assert float(final[4]) == pytest.approx(0.1) and float(final[5]) == pytest.approx(0.1)  # 2 / C(6, 3)
@@ -345,23 +417,27 @@ def test_plot_curves_shades_only_curves_with_an_error_and_labels_reference_lines
     figures = []
     monkeypatch.setattr(plots, "save_figure", lambda fig, path: figures.append(fig))
     x = np.array([0.0, 1600, 3200])
-    plots.plot_curves({"two seeds": (x, x / 100, np.ones(3)), "one seed": (x, x / 200, None)}, tmp_path / "c.png",
-                      xlabel="env steps", ylabel="cells",
-                      references={"random policy": 12.0, "straight-line skills": 20.0})
+    plots.plot_curves(
+        {"two seeds": (x, x / 100, np.ones(3)), "one seed": (x, x / 200, None)},
+        tmp_path / "c.png",
+        xlabel="env steps",
+        ylabel="cells",
+        references={"random policy": 12.0, "straight-line skills": 20.0},
+    )
     ax = figures[0].axes[0]
     assert len(ax.collections) == 1  # one band
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert labels == ["two seeds", "one seed", "random policy (12)", "straight-line skills (20)"]
 
 
-def test_report_draws_references_caches_them_and_takes_levels_from_the_straight_line(tmp_path, references,
-                                                                                     monkeypatch):
+def test_report_draws_references_caches_them_and_takes_levels_from_the_straight_line(tmp_path, references, monkeypatch):
     from gisd.evaluation import plots
 
     drawn = {}
     real = plots.plot_curves
-    monkeypatch.setattr(plots, "plot_curves", lambda curves, path, **kw: (drawn.setdefault(path.name, kw),
-                                                                         real(curves, path, **kw)))
+    monkeypatch.setattr(
+        plots, "plot_curves", lambda curves, path, **kw: (drawn.setdefault(path.name, kw), real(curves, path, **kw))
+    )
     fake_run(tmp_path / "g0", "gisd", 0, [0, 10, 20, 30], steps=(0, 1600, 3200, 4800))  # with an epoch-0 row
     fake_run(tmp_path / "g1", "gisd", 1, [0, 20, 40, 40], steps=(0, 1600, 3200, 4800))
     md = write_report(tmp_path).read_text()
@@ -371,11 +447,16 @@ def test_report_draws_references_caches_them_and_takes_levels_from_the_straight_
     assert rows["*straight-line skills (reference)*"][7] == "1.25"
     assert "AUC (cells, 0–4,800 steps)" in md
     reach = table(md, "method | 20 cells (1× straight-line)")
-    assert list(reach["arena gisd-equivariant"][1:]) == ["2,400 (2/2 seeds)", "4,000 (2/2 seeds)",
-                                                         "3,200 (1/2 seeds)"]  # 20, 30 and 40 cells
+    assert list(reach["arena gisd-equivariant"][1:]) == [
+        "2,400 (2/2 seeds)",
+        "4,000 (2/2 seeds)",
+        "3,200 (1/2 seeds)",
+    ]  # 20, 30 and 40 cells
     assert drawn["coverage_arena.png"]["references"] == {"random policy": 12.0, "straight-line skills": 20.0}
-    assert drawn["coverage_frac_arena.png"]["references"] == {"random policy": 12 / 1600,
-                                                              "straight-line skills": 20 / 1600}
+    assert drawn["coverage_frac_arena.png"]["references"] == {
+        "random policy": 12 / 1600,
+        "straight-line skills": 20 / 1600,
+    }
     with open(tmp_path / "report" / "coverage_arena.csv") as f:
         assert [r["env_steps"] for r in csv.DictReader(f)][:2] == ["0", "1600"]  # the step-0 point
     cached = json.loads((tmp_path / "report" / "references.json").read_text())
@@ -398,7 +479,9 @@ def test_report_on_two_trained_runs(runs, references, capsys):
     path = write_report(runs)
     md = path.read_text()
     assert "| method |" in md and "| arena metra |" in md and "| arena gisd-equivariant |" in md
-    assert (runs / "report" / "coverage_arena.png").is_file() and (runs / "report" / "coverage_frac_arena.csv").is_file()
+    assert (runs / "report" / "coverage_arena.png").is_file() and (
+        runs / "report" / "coverage_frac_arena.csv"
+    ).is_file()
 
 
 @pytest.mark.parametrize("damage", ["missing", "empty"])

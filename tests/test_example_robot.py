@@ -104,8 +104,14 @@ def test_wrong_leg_cycle_is_caught(env):
     sym = env.symmetry
     G = sym.group
     backwards = signed_permutation_representation(G, [([2, 0, 1], [1, 1, 1])], name="legs_backwards")
-    wrong = Symmetry(G, action_rep=direct_sum([backwards, backwards]), state_rep=sym.state_rep, obs_rep=sym.obs_rep,
-                     skill_irreps="rot1", xy_rep=sym.xy_rep)
+    wrong = Symmetry(
+        G,
+        action_rep=direct_sum([backwards, backwards]),
+        state_rep=sym.state_rep,
+        obs_rep=sym.obs_rep,
+        skill_irreps="rot1",
+        xy_rep=sym.xy_rep,
+    )
     rng = np.random.default_rng(2)
     states = random_states(env, rng, 4)
     actions = [rng.uniform(-1, 1, size=6) for _ in states]

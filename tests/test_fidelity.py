@@ -107,7 +107,11 @@ def test_initial_log_std_is_zero_and_bounds_are_metras(cls):
     """log σ starts at 0 (init_std = 1) up to the heads' small weights, and σ stays in [1e-6, e²]."""
     torch.manual_seed(0)
     in_rep = SYM.obs_rep + ROT1
-    actor = PlainActor(in_rep.size, 8, (256, 256)) if cls == "plain" else EquivariantActor(in_rep, SYM.action_rep, (256, 256))
+    actor = (
+        PlainActor(in_rep.size, 8, (256, 256))
+        if cls == "plain"
+        else EquivariantActor(in_rep, SYM.action_rep, (256, 256))
+    )
     x = torch.randn(512, in_rep.size)
     with torch.no_grad():
         _, log_std = actor(x)
@@ -125,7 +129,9 @@ def test_initial_log_std_is_zero_and_bounds_are_metras(cls):
 
 def test_the_last_step_of_a_path_is_terminal_in_the_target():
     buf = EpisodeReplayBuffer(4 * 5, 5, (3,), 2, 2, terminal_last_step=True)
-    buf.add_episodes(np.random.rand(4, 6, 3).astype(np.float32), np.zeros((4, 5, 2), np.float32), np.ones((4, 2), np.float32))
+    buf.add_episodes(
+        np.random.rand(4, 6, 3).astype(np.float32), np.zeros((4, 5, 2), np.float32), np.ones((4, 2), np.float32)
+    )
     rng = np.random.default_rng(0)
     for _ in range(5):
         e_t = buf.sample(64, rng)
@@ -136,7 +142,9 @@ def test_the_last_step_of_a_path_is_terminal_in_the_target():
     last = np.isclose(b["next_obs"][:, None], buf.obs[:, -1][None]).all(-1).any(-1)
     assert np.array_equal(b["done"] == 1, last)
     plain = EpisodeReplayBuffer(20, 5, (3,), 2, 2)
-    plain.add_episodes(np.random.rand(4, 6, 3).astype(np.float32), np.zeros((4, 5, 2), np.float32), np.ones((4, 2), np.float32))
+    plain.add_episodes(
+        np.random.rand(4, 6, 3).astype(np.float32), np.zeros((4, 5, 2), np.float32), np.ones((4, 2), np.float32)
+    )
     assert not plain.sample(200, np.random.default_rng(2))["done"].any()
 
 
@@ -144,9 +152,13 @@ def test_the_skill_agents_target_drops_the_bootstrap_on_terminal_steps():
     """With done = 1 the critics regress onto r alone: their loss does not depend on the target critics."""
     agent = agent_for("metra", hidden=(16, 16))
     g = torch.Generator().manual_seed(0)
-    batch = {"obs": torch.randn(32, 29, generator=g), "next_obs": torch.randn(32, 29, generator=g),
-             "action": torch.rand(32, 8, generator=g) * 2 - 1,
-             "skill": nn.functional.normalize(torch.randn(32, 2, generator=g), dim=-1), "done": torch.ones(32)}
+    batch = {
+        "obs": torch.randn(32, 29, generator=g),
+        "next_obs": torch.randn(32, 29, generator=g),
+        "action": torch.rand(32, 8, generator=g) * 2 - 1,
+        "skill": nn.functional.normalize(torch.randn(32, 2, generator=g), dim=-1),
+        "done": torch.ones(32),
+    }
     seen = {}
     original = agent.critic.td_loss
 
@@ -174,8 +186,16 @@ def test_the_default_config_marks_terminal_last_steps_and_draws_fresh_skills():
 def test_the_preset_statistics_are_metras_official_numbers():
     mean, std = observation_statistics("ant")
     assert mean.shape == std.shape == (29,)
-    assert mean[2] == pytest.approx(0.7022248) and mean[3] == pytest.approx(0.8454677) and mean[28] == pytest.approx(0.27756855)
-    assert std[0] == pytest.approx(0.62473416) and std[21] == pytest.approx(4.502961) and std[28] == pytest.approx(4.3704395)
+    assert (
+        mean[2] == pytest.approx(0.7022248)
+        and mean[3] == pytest.approx(0.8454677)
+        and mean[28] == pytest.approx(0.27756855)
+    )
+    assert (
+        std[0] == pytest.approx(0.62473416)
+        and std[21] == pytest.approx(4.502961)
+        and std[28] == pytest.approx(4.3704395)
+    )
     # the sums of REFERENCE.md's 29 numbers: any recomputed statistic differs from them
     assert float(mean.sum()) == pytest.approx(1.54301821, abs=1e-7)
     assert float(std.sum()) == pytest.approx(48.8449907, abs=1e-6)
@@ -265,8 +285,17 @@ def test_pe_sac_starts_as_equivariant_sac():
     # and so it is equivariant at initialisation: deterministic actions move with the group
     with torch.no_grad():
         base = torch.tanh(agent.actor(obs, z)[0])
-        err = max(float((torch.tanh(agent.actor(act(SYM.obs_rep, g_, obs), act(ROT1, g_, z))[0])
-                         - act(SYM.action_rep, g_, base)).abs().max()) for g_ in SYM.group)
+        err = max(
+            float(
+                (
+                    torch.tanh(agent.actor(act(SYM.obs_rep, g_, obs), act(ROT1, g_, z))[0])
+                    - act(SYM.action_rep, g_, base)
+                )
+                .abs()
+                .max()
+            )
+            for g_ in SYM.group
+        )
     assert err <= 1e-3
 
 
@@ -280,15 +309,39 @@ def test_gisd_with_metras_preset_statistics_is_refused_naming_orbit():
 
 def test_the_cli_refuses_gisd_with_preset_normalisation_before_any_work(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.run([sys.executable, "-m", "gisd.cli", "train", "--preset", "ant-gisd", "--set", "normalize_obs=preset",
-                           "--out", str(out), "--no-progress"], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "gisd.cli",
+            "train",
+            "--preset",
+            "ant-gisd",
+            "--set",
+            "normalize_obs=preset",
+            "--out",
+            str(out),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2
     assert "orbit" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not out.exists()
 
 
-@pytest.mark.parametrize("field, value", [("actor_activation", "gelu"), ("init", "kaiming"), ("log_std", "soft"),
-                                          ("obs_stats", "mine"), ("eval_skill_draw", "sometimes")])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("actor_activation", "gelu"),
+        ("init", "kaiming"),
+        ("log_std", "soft"),
+        ("obs_stats", "mine"),
+        ("eval_skill_draw", "sometimes"),
+    ],
+)
 def test_an_unknown_value_of_a_new_field_lists_the_valid_ones(field, value):
     with pytest.raises(UserError, match=rf"unknown {field} '{value}'; valid: "):
         Config(**{field: value}).validate()
@@ -310,9 +363,12 @@ def test_a_run_made_before_the_official_networks_is_refused_on_resume(tmp_path):
 def test_an_orbit_normalised_gisd_agent_is_exactly_symmetric():
     agent = agent_for("gisd", "equivariant", hidden=(32, 32), normalize_obs="orbit")
     g = torch.Generator().manual_seed(0)
-    batch = {"obs": torch.randn(64, 29, generator=g), "next_obs": torch.randn(64, 29, generator=g),
-             "action": torch.rand(64, 8, generator=g) * 2 - 1,
-             "skill": nn.functional.normalize(torch.randn(64, 2, generator=g), dim=-1)}
+    batch = {
+        "obs": torch.randn(64, 29, generator=g),
+        "next_obs": torch.randn(64, 29, generator=g),
+        "action": torch.rand(64, 8, generator=g) * 2 - 1,
+        "skill": nn.functional.normalize(torch.randn(64, 2, generator=g), dim=-1),
+    }
     errs = agent_symmetry_errors(agent, SYM, ROT1, batch)
     assert max(errs.values()) < 1e-5, errs
 
@@ -325,6 +381,8 @@ def test_repeated_set_flags_all_take_effect():
 
     parser = argparse.ArgumentParser()
     train.register(parser.add_subparsers())
-    args = parser.parse_args(["train", "--preset", "ant-metra", "--set", "normalize_obs=none", "--set", "threads=1", "lr=3e-4"])
+    args = parser.parse_args(
+        ["train", "--preset", "ant-metra", "--set", "normalize_obs=none", "--set", "threads=1", "lr=3e-4"]
+    )
     cfg, _ = train.resolve_config(args)
     assert (cfg.normalize_obs, cfg.threads, cfg.lr) == ("none", 1, 3e-4)

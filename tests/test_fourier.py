@@ -17,7 +17,16 @@ from gisd.groups import (
     parse_irreps,
 )
 
-GROUPS = [CyclicGroup(1), CyclicGroup(2), CyclicGroup(4), CyclicGroup(8), CyclicGroup(5), DihedralGroup(1), DihedralGroup(4), DihedralGroup(3)]
+GROUPS = [
+    CyclicGroup(1),
+    CyclicGroup(2),
+    CyclicGroup(4),
+    CyclicGroup(8),
+    CyclicGroup(5),
+    DihedralGroup(1),
+    DihedralGroup(4),
+    DihedralGroup(3),
+]
 
 
 @settings(max_examples=30, deadline=None)

@@ -15,7 +15,16 @@ from gisd.groups import (
     signed_permutation_representation,
 )
 
-GROUPS = [CyclicGroup(1), CyclicGroup(2), CyclicGroup(4), CyclicGroup(8), CyclicGroup(5), DihedralGroup(1), DihedralGroup(4), DihedralGroup(3)]
+GROUPS = [
+    CyclicGroup(1),
+    CyclicGroup(2),
+    CyclicGroup(4),
+    CyclicGroup(8),
+    CyclicGroup(5),
+    DihedralGroup(1),
+    DihedralGroup(4),
+    DihedralGroup(3),
+]
 IDS = [G.name for G in GROUPS]
 
 
@@ -41,7 +50,9 @@ def assert_homomorphism(rep):
         m = rep(a)
         np.testing.assert_allclose(m.T @ m, np.eye(rep.size), atol=1e-12, err_msg=f"{rep.name}({a}) not orthogonal")
         for b in G:
-            np.testing.assert_allclose(rep(a) @ rep(b), rep(a * b), atol=1e-12, err_msg=f"{rep.name}: ρ({a})ρ({b}) ≠ ρ({a * b})")
+            np.testing.assert_allclose(
+                rep(a) @ rep(b), rep(a * b), atol=1e-12, err_msg=f"{rep.name}: ρ({a})ρ({b}) ≠ ρ({a * b})"
+            )
 
 
 @pytest.mark.parametrize("G", GROUPS, ids=IDS)
@@ -97,11 +108,23 @@ def test_ant_observation_decomposition_matches_reference_counts():
     perm, signs = [], []
     # x, y, z, quaternion (w, x, y, z), 4 × (hip, ankle); then vx, vy, vz, wx, wy, wz, 4 × (hip', ankle')
     block = lambda off: ([off + 1, off + 0], [-1, 1])  # noqa: E731
+
     def legs(off):
         p = [off + (2 * k + 2) % 8 + j for k in range(4) for j in range(2)]
         sg = [v for k in range(4) for v in (1, s[k] * s[(k + 1) % 4])]
         return p, sg
-    parts = [block(0), ([2], [1]), ([3, 5, 4, 6], [1, 1, -1, 1]), legs(7), block(15), ([17], [1]), block(18), ([20], [1]), legs(21)]
+
+    parts = [
+        block(0),
+        ([2], [1]),
+        ([3, 5, 4, 6], [1, 1, -1, 1]),
+        legs(7),
+        block(15),
+        ([17], [1]),
+        block(18),
+        ([20], [1]),
+        legs(21),
+    ]
     for p, sg in parts:
         perm += p
         signs += sg
@@ -132,7 +155,9 @@ def test_direct_sums_act_blockwise(G, picks, seed):
     assert_homomorphism(rep)
     x = np.random.default_rng(seed).normal(size=rep.size)
     for g in G:
-        expected = np.concatenate([p(g) @ chunk for p, chunk in zip(parts, np.split(x, np.cumsum([p.size for p in parts])[:-1]))])
+        expected = np.concatenate(
+            [p(g) @ chunk for p, chunk in zip(parts, np.split(x, np.cumsum([p.size for p in parts])[:-1]))]
+        )
         np.testing.assert_allclose(rep.apply(g, x), expected, atol=1e-12)
 
 

@@ -48,17 +48,39 @@ def test_the_lock_is_reentrant_within_a_process(tmp_path):
     with hold(tmp_path / "run"):
         with hold(tmp_path / "run"):
             pass
-        proc = subprocess.run([sys.executable, "-c", f"from gisd.runs.lock import hold; hold({str(tmp_path / 'run')!r})"],
-                              capture_output=True, text=True, env=ENV)
+        proc = subprocess.run(
+            [sys.executable, "-c", f"from gisd.runs.lock import hold; hold({str(tmp_path / 'run')!r})"],
+            capture_output=True,
+            text=True,
+            env=ENV,
+        )
         assert proc.returncode != 0 and "in use by process" in proc.stderr
-    proc = subprocess.run([sys.executable, "-c", f"from gisd.runs.lock import hold; hold({str(tmp_path / 'run')!r})"],
-                          capture_output=True, text=True, env=ENV)
+    proc = subprocess.run(
+        [sys.executable, "-c", f"from gisd.runs.lock import hold; hold({str(tmp_path / 'run')!r})"],
+        capture_output=True,
+        text=True,
+        env=ENV,
+    )
     assert proc.returncode == 0, proc.stderr
 
 
 def train_command(out, *extra):
-    return [sys.executable, "-m", "gisd.cli", "train", "--preset", "arena-metra", "--steps", "4000000", "--out", str(out),
-            "--no-progress", "--set", *TINY, *extra]
+    return [
+        sys.executable,
+        "-m",
+        "gisd.cli",
+        "train",
+        "--preset",
+        "arena-metra",
+        "--steps",
+        "4000000",
+        "--out",
+        str(out),
+        "--no-progress",
+        "--set",
+        *TINY,
+        *extra,
+    ]
 
 
 @pytest.mark.parametrize("second", [(), ("--resume",)], ids=["train", "resume"])

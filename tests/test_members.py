@@ -99,8 +99,9 @@ def test_the_twin_critic_is_bitwise_the_two_critics_it_was_built_from(policy):
 
     env = make("arena")
     sym = symmetry_of(env)
-    cfg = preset("arena-metra" if policy == "plain" else "arena-gisd").override(policy=policy, hidden=(32, 32),
-                                                                                partial_free_hidden=(16, 16))
+    cfg = preset("arena-metra" if policy == "plain" else "arena-gisd").override(
+        policy=policy, hidden=(32, 32), partial_free_hidden=(16, 16)
+    )
     torch.manual_seed(0)
     agent = build_agent(cfg, env.observation_space.shape, 2, sym, torch.device("cpu"))
     assert members_of(agent.critic) == 2 and members_of(agent.target) == 2
@@ -123,5 +124,6 @@ def test_sac_refuses_a_critic_that_is_not_a_twin():
     from gisd.agents.sac import SoftActorCritic
 
     with pytest.raises(ValueError, match="twin critics"):
-        SoftActorCritic(PlainActor(4, 2, (8,)), PlainCritic(6, (8,)), discount=0.99, tau=0.005, alpha_init=0.1,
-                        target_entropy=-2.0)
+        SoftActorCritic(
+            PlainActor(4, 2, (8,)), PlainCritic(6, (8,)), discount=0.99, tau=0.005, alpha_init=0.1, target_entropy=-2.0
+        )

@@ -132,8 +132,12 @@ def test_linear_on_ant_and_the_45_degree_irrep():
     """Signed permutations (Ant) use the orbit basis; C8's 45° rotation irrep needs the irrep basis."""
     rot45 = C8.irrep(1)
     assert not rot45.is_signed_permutation
-    cases = [(ANT_OBS, C4.regular_representation() * 8), (C4.regular_representation() * 4, ANT_ACTION),
-             (rot45 * 2 + C8.irrep(3), C8.regular_representation() * 2), (C8.regular_representation() * 2, rot45)]
+    cases = [
+        (ANT_OBS, C4.regular_representation() * 8),
+        (C4.regular_representation() * 4, ANT_ACTION),
+        (rot45 * 2 + C8.irrep(3), C8.regular_representation() * 2),
+        (C8.regular_representation() * 2, rot45),
+    ]
     for rep_in, rep_out in cases:
         layer = randomize_(EquivariantLinear(rep_in, rep_out), seed=3)
         assert layer.signed_permutation == (rep_in.is_signed_permutation and rep_out.is_signed_permutation)
@@ -144,8 +148,12 @@ def test_linear_on_ant_and_the_45_degree_irrep():
 def test_parameter_gradient_is_exact():
     """The gather-and-sum backward over each parameter's entries agrees with finite differences, both for a
     fresh assembly and for the cached one reattached to θ (what training uses)."""
-    cases = [(ANT_OBS, C4.regular_representation() * 2), (C4.regular_representation() * 2, C4.regular_representation()),
-             (D4.regular_representation(), direct_sum(list(D4.irreps()))), (C8.regular_representation(), C8.irrep(1))]
+    cases = [
+        (ANT_OBS, C4.regular_representation() * 2),
+        (C4.regular_representation() * 2, C4.regular_representation()),
+        (D4.regular_representation(), direct_sum(list(D4.irreps()))),
+        (C8.regular_representation(), C8.irrep(1)),
+    ]
     for rep_in, rep_out in cases:
         layer = randomize_(EquivariantLinear(rep_in, rep_out)).double()
         x = torch.randn(3, rep_in.size, dtype=torch.float64)
@@ -189,8 +197,10 @@ def test_init_matches_nn_linear_output_scale():
     torch.manual_seed(0)
     x = torch.randn(4096, 1024)
     ref = nn.Linear(1024, 1024)(x).std()
-    for rep_in, rep_out in [(C4.regular_representation() * 256, C4.regular_representation() * 256),
-                            (C8.regular_representation() * 128, C8.irrep(1) * 16)]:
+    for rep_in, rep_out in [
+        (C4.regular_representation() * 256, C4.regular_representation() * 256),
+        (C8.regular_representation() * 128, C8.irrep(1) * 16),
+    ]:
         with torch.no_grad():
             y = EquivariantLinear(rep_in, rep_out)(x)
         assert 0.7 < float(y.detach().std() / ref) < 1.4, (rep_in.name, rep_out.name)
@@ -288,7 +298,9 @@ def test_checker_flags_a_pointwise_activation_on_sign_flipping_features():
     signed_hidden = ANT_ACTION * 4
     with pytest.raises(ValueError, match="not a permutation representation"):
         EquivariantMLP(ANT_OBS, ANT_ACTION, hidden=(signed_hidden,))
-    broken = nn.Sequential(EquivariantLinear(ANT_OBS, signed_hidden), nn.ReLU(), EquivariantLinear(signed_hidden, ANT_ACTION))
+    broken = nn.Sequential(
+        EquivariantLinear(ANT_OBS, signed_hidden), nn.ReLU(), EquivariantLinear(signed_hidden, ANT_ACTION)
+    )
     assert equivariance_error(randomize_(broken), ANT_OBS, ANT_ACTION) > BROKEN
 
 
@@ -296,7 +308,9 @@ def test_checker_flags_pooling_that_is_not_a_group_mean():
     critic = randomize_(InvariantMLP(ANT_OBS, 1, hidden=(64,)))
     pool = critic.layers[2]
     assert isinstance(pool, GroupPooling)
-    critic.layers[2] = type("FirstElement", (nn.Module,), {"forward": lambda self, x: x.unflatten(-1, (pool.fields, 4))[..., 0]})()
+    critic.layers[2] = type(
+        "FirstElement", (nn.Module,), {"forward": lambda self, x: x.unflatten(-1, (pool.fields, 4))[..., 0]}
+    )()
     assert equivariance_error(critic, ANT_OBS, None) > BROKEN
 
 
@@ -318,7 +332,10 @@ def log_prob_invariance_error(policy, rep_in, action_rep, seed=0):
         a, logp = policy.sample(s)
         a = a.clamp(-0.999, 0.999)
         logp = tanh_gaussian_log_prob(*policy(s), a)
-        return max(float((tanh_gaussian_log_prob(*policy(act(rep_in, g, s)), act(action_rep, g, a)) - logp).abs().max()) for g in rep_in.group)
+        return max(
+            float((tanh_gaussian_log_prob(*policy(act(rep_in, g, s)), act(action_rep, g, a)) - logp).abs().max())
+            for g in rep_in.group
+        )
 
 
 @pytest.mark.parametrize("group", [C4, D4], ids=lambda G: G.name)
@@ -335,7 +352,9 @@ def test_policy_mean_and_log_std_transform_and_log_prob_is_invariant(group):
 
 def test_checker_flags_a_log_std_that_flips_sign_with_the_action():
     policy = randomize_(EquivariantGaussianPolicy(ANT_OBS, ANT_ACTION, hidden=(64,)), seed=7)
-    policy.log_std_head = randomize_(EquivariantLinear(policy.mean_head.rep_in, ANT_ACTION), seed=7)  # log σ moved by ρ_A, not |ρ_A|
+    policy.log_std_head = randomize_(
+        EquivariantLinear(policy.mean_head.rep_in, ANT_ACTION), seed=7
+    )  # log σ moved by ρ_A, not |ρ_A|
     assert equivariance_error(policy, ANT_OBS, (ANT_ACTION, ANT_ACTION.abs())) > BROKEN
     assert log_prob_invariance_error(policy, ANT_OBS, ANT_ACTION) > BROKEN
 
@@ -347,7 +366,7 @@ def test_tanh_gaussian_log_prob_matches_the_change_of_variables():
     a, logp = tanh_gaussian_sample(mean, log_std)
     u = torch.atanh(a.double())
     normal = torch.distributions.Normal(mean.double(), log_std.double().exp())
-    expected = (normal.log_prob(u) - torch.log1p(-torch.tanh(u) ** 2)).sum(-1)
+    expected = (normal.log_prob(u) - torch.log1p(-(torch.tanh(u) ** 2))).sum(-1)
     assert torch.allclose(logp.double(), expected, atol=1e-3)
     assert torch.allclose(tanh_gaussian_log_prob(mean, log_std, a), logp, atol=1e-3)
     assert torch.equal(tanh_gaussian_sample(mean, log_std, deterministic=True)[0], torch.tanh(mean))
@@ -387,4 +406,9 @@ def test_checker_flags_a_flip_cnn_at_a_size_that_breaks_it():
     assert equivariance_error(conv, fields, fields, torch.randn(2, 8, 30, 30), elements=D1.elements) < TOL
     assert equivariance_error(conv, fields, fields, x, elements=D1.elements) > BROKEN
     plain = PixelEncoder()
-    assert equivariance_error(plain, image_flip, FlipEquivariantCNN().out_rep, frames(), elements=D1.elements, relative=True) > BROKEN
+    assert (
+        equivariance_error(
+            plain, image_flip, FlipEquivariantCNN().out_rep, frames(), elements=D1.elements, relative=True
+        )
+        > BROKEN
+    )

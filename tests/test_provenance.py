@@ -20,8 +20,19 @@ from gisd.training.config import preset
 from gisd.training.trainer import Trainer, build_agent
 
 ROOT = Path(__file__).resolve().parents[1]
-FIELDS = {"git_commit", "git_dirty", "python", "torch", "mujoco", "numpy", "gymnasium", "platform", "recorded_at",
-          "torch_threads", "config_threads"}
+FIELDS = {
+    "git_commit",
+    "git_dirty",
+    "python",
+    "torch",
+    "mujoco",
+    "numpy",
+    "gymnasium",
+    "platform",
+    "recorded_at",
+    "torch_threads",
+    "config_threads",
+}
 
 
 def load_reproduce():
@@ -57,8 +68,14 @@ def test_describe_names_the_source_the_libraries_and_the_threads():
 
 def test_the_commit_is_the_checkout_s_when_the_package_sits_in_one():
     try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(provenance.__file__).parent, capture_output=True,
-                              text=True, timeout=5, check=True).stdout.strip()
+        head = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(provenance.__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         pytest.skip("the installed package is not in a git checkout")
     commit, dirty = provenance.git_state()
@@ -126,8 +143,9 @@ def frozen_ant_skills(folder: Path) -> SkillRun:
 
 def test_a_downstream_folder_records_its_provenance_at_creation_and_at_every_resume(tmp_path):
     skills = frozen_ant_skills(tmp_path / "skills")
-    cfg = DownstreamConfig(run=str(skills.path), steps=800, num_envs=2, hidden=(16, 16), device="cpu", progress=False,
-                           torch_threads=1)
+    cfg = DownstreamConfig(
+        run=str(skills.path), steps=800, num_envs=2, hidden=(16, 16), device="cpu", progress=False, torch_threads=1
+    )
     out = tmp_path / "ds"
     ds = Downstream(cfg, out, skills=skills)
     ds.prepare_folder()
@@ -188,6 +206,7 @@ def test_the_check_exits_1_on_a_difference_and_0_with_bit_identical(tmp_path, ca
         def rerun(out):
             out.mkdir(parents=True)
             (out / "metrics.csv").write_text(text)
+
         return rerun
 
     assert reproduce.check(reference, rerun_writing(METRICS.replace("467.4", "470.0"))) == 0

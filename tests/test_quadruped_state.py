@@ -78,8 +78,17 @@ def high_level(equivariant: bool, seed: int = 1) -> tuple[HighLevelSAC, FourierS
     with torch.no_grad():
         for p in actor.parameters():
             p.copy_(torch.randn(p.shape, generator=gen) * 0.3)
-    agent = HighLevelSAC(actor, critic, skill_dim=4, lr=1e-3, discount=0.99, tau=0.005, alpha_init=0.1,
-                         target_entropy=-2.0, device=torch.device("cpu"))
+    agent = HighLevelSAC(
+        actor,
+        critic,
+        skill_dim=4,
+        lr=1e-3,
+        discount=0.99,
+        tau=0.005,
+        alpha_init=0.1,
+        target_entropy=-2.0,
+        device=torch.device("cpu"),
+    )
     return agent, space
 
 
@@ -124,14 +133,25 @@ def skill_run(tmp_path_factory):
     run = tmp_path_factory.mktemp("skills") / "quadruped-state-run"
     run.mkdir()
     cfg.save(run / "config.json")
-    ckpt.save_checkpoint(run / "ckpt_1.pt", {"agent": agent.training_state(), "epoch": 1, "env_steps": 0,
-                                             "config": cfg.to_dict()})
+    ckpt.save_checkpoint(
+        run / "ckpt_1.pt", {"agent": agent.training_state(), "epoch": 1, "env_steps": 0, "config": cfg.to_dict()}
+    )
     return run
 
 
 def test_the_references_run_on_the_same_episodes_and_random_skills_are_not_standing_still(skill_run, tmp_path):
-    ds = Downstream(DownstreamConfig(run=str(skill_run), task="quadruped-state-goal", steps=200, k=50, num_envs=2,
-                                     hidden=(16, 16), progress=False), tmp_path / "ds")
+    ds = Downstream(
+        DownstreamConfig(
+            run=str(skill_run),
+            task="quadruped-state-goal",
+            steps=200,
+            k=50,
+            num_envs=2,
+            hidden=(16, 16),
+            progress=False,
+        ),
+        tmp_path / "ds",
+    )
     assert ds.equivariant and ds.agent.skill_dim == 4
     actions, skills = [], []
     step, act = ds.envs.step, ds.skills.act
@@ -152,7 +172,9 @@ def test_the_references_run_on_the_same_episodes_and_random_skills_are_not_stand
         evaluate(ds.agent, ds.skills, ds.envs, k=50, episodes=2, seed=7, reference=ref)
         goals[ref] = [e.unwrapped.goal.copy() for e in ds.envs.envs]
         if ref == "stand_still":
-            assert not skills and all(np.array_equal(a, np.zeros((2, 12))) for a in actions)  # no skill policy, no action
+            assert not skills and all(
+                np.array_equal(a, np.zeros((2, 12))) for a in actions
+            )  # no skill policy, no action
         else:
             z = np.array(skills)  # (T, envs, D): unit skills, a new one every K = 50 steps
             np.testing.assert_allclose(np.linalg.norm(z, axis=-1), 1.0, atol=1e-6)
@@ -179,9 +201,35 @@ def test_the_orbit_test_is_a_permutation_test_of_the_returns():
 
 def test_downstream_on_quadruped_state_goal_writes_references_orbit_test_and_the_figures(skill_run, tmp_path, capsys):
     out = tmp_path / "ds"
-    assert main(["downstream", str(skill_run), "--task", "quadruped-state-goal", "--out", str(out), "--goal-quadrant", "1",
-                 "--k", "100", "--steps", "400", "--fourier-figure", "--no-progress", "--set", "num_envs=2", "hidden=16,16",
-                 "learning_starts=2", "grad_steps=1", "batch_size=2", "eval_episodes=2", "transfer_episodes=2"]) == 0
+    assert (
+        main(
+            [
+                "downstream",
+                str(skill_run),
+                "--task",
+                "quadruped-state-goal",
+                "--out",
+                str(out),
+                "--goal-quadrant",
+                "1",
+                "--k",
+                "100",
+                "--steps",
+                "400",
+                "--fourier-figure",
+                "--no-progress",
+                "--set",
+                "num_envs=2",
+                "hidden=16,16",
+                "learning_starts=2",
+                "grad_steps=1",
+                "batch_size=2",
+                "eval_episodes=2",
+                "transfer_episodes=2",
+            ]
+        )
+        == 0
+    )
     for name in ("transfer.json", "returns.png", "fourier_skills.png", "fourier_pairs.png", "fourier_pairs.json"):
         assert (out / name).is_file(), name
     transfer = json.loads((out / "transfer.json").read_text())

@@ -35,9 +35,28 @@ from gisd.training import checkpoint as ckpt
 torch.set_num_threads(1)
 
 EPOCHS = 6  # of 800 env steps (8 arena episodes of 100 steps)
-TINY = ["--env", "arena", "--algo", "gisd", "--seed", "3", "--device", "cpu", "--no-progress", "--steps", str(800 * EPOCHS)]
-TINY_SET = ["hidden=16,16", "learning_starts=800", "grad_steps=4", "eval_every=1", "eval_skills=4",
-            "checkpoint_every=1", "partial_free_hidden=8"]
+TINY = [
+    "--env",
+    "arena",
+    "--algo",
+    "gisd",
+    "--seed",
+    "3",
+    "--device",
+    "cpu",
+    "--no-progress",
+    "--steps",
+    str(800 * EPOCHS),
+]
+TINY_SET = [
+    "hidden=16,16",
+    "learning_starts=800",
+    "grad_steps=4",
+    "eval_every=1",
+    "eval_skills=4",
+    "checkpoint_every=1",
+    "partial_free_hidden=8",
+]
 WALL_CLOCK = ("sps", "wall_time")
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
 
@@ -317,7 +336,12 @@ def test_truncated_corrupted_foreign_and_future_checkpoints_are_refused_naming_t
         members = [(i.filename, i.header_offset, i.file_size) for i in z.infolist() if i.file_size > 8]
     for name, offset, size in members:
         flipped = bytearray(data)
-        start = offset + 30 + int.from_bytes(data[offset + 26:offset + 28], "little") + int.from_bytes(data[offset + 28:offset + 30], "little")
+        start = (
+            offset
+            + 30
+            + int.from_bytes(data[offset + 26 : offset + 28], "little")
+            + int.from_bytes(data[offset + 28 : offset + 30], "little")
+        )
         flipped[start + size // 2] ^= 0x40
         bad.write_bytes(bytes(flipped))
         with pytest.raises(UserError, match=f"corrupted.*{re.escape(name.split('/', 1)[1])}"):
@@ -383,7 +407,9 @@ def test_resume_skips_an_unusable_newest_checkpoint_says_so_and_still_matches(re
     for p in ckpt.checkpoint_paths(out):  # every checkpoint unusable: refused, naming each reason
         p.write_bytes(p.read_bytes()[:50])
     rc, _, err = in_process(train_args(out, "--resume"), capsys)
-    assert rc == 2 and "no usable checkpoint" in err and err.count("truncated") == 2 and len(err.strip().splitlines()) == 1
+    assert (
+        rc == 2 and "no usable checkpoint" in err and err.count("truncated") == 2 and len(err.strip().splitlines()) == 1
+    )
 
 
 def test_a_checkpoint_of_another_run_is_not_applied(tmp_path, capsys):
@@ -417,7 +443,7 @@ def test_a_nan_observation_stops_the_run_naming_it_and_its_step(tmp_path, capsys
     step, calls = ArenaVectorEnv._step, []
 
     def step_with_a_nan(self, actions):  # the 50th training step of epoch 3 (each epoch: 100 training + 100 eval
-        obs, info = step(self, actions)   # steps, after the 100 of the step-0 evaluation)
+        obs, info = step(self, actions)  # steps, after the 100 of the step-0 evaluation)
         calls.append(1)
         if len(calls) == 100 + 2 * 200 + 50:
             obs[5, 1] = np.nan
@@ -484,7 +510,9 @@ def test_a_diverging_learning_rate_stops_the_run_with_exit_code_1(tmp_path, caps
 @contextlib.contextmanager
 def tiny_filesystem(path: Path, size: str):
     path.mkdir()
-    if subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True).returncode:
+    if subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True
+    ).returncode:
         pytest.skip("cannot mount a tmpfs here (not root?)")
     try:
         yield path

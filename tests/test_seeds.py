@@ -16,7 +16,11 @@ from gisd.training.trainer import build_agent
 ENV = make("arena")
 SYM = symmetry_of(ENV)
 OBS = ENV.observation_space.shape[0]
-VARIANTS = {"metra": ("arena-metra", {}), "equivariant": ("arena-gisd", {}), "partial": ("arena-gisd", {"policy": "partial"})}
+VARIANTS = {
+    "metra": ("arena-metra", {}),
+    "equivariant": ("arena-gisd", {}),
+    "partial": ("arena-gisd", {"policy": "partial"}),
+}
 
 
 def single(name: str, seed: int):
@@ -29,15 +33,20 @@ def single(name: str, seed: int):
 def batches(S: int, steps: int, skill_dim: int, B: int = 64):
     g = torch.Generator().manual_seed(7)
     for _ in range(steps):
-        yield {"obs": torch.randn(S, B, OBS, generator=g) * 5, "next_obs": torch.randn(S, B, OBS, generator=g) * 5,
-               "action": torch.rand(S, B, 2, generator=g) * 2 - 1,
-               "skill": torch.nn.functional.normalize(torch.randn(S, B, skill_dim, generator=g), dim=-1),
-               "done": (torch.rand(S, B, generator=g) < 0.1).float()}
+        yield {
+            "obs": torch.randn(S, B, OBS, generator=g) * 5,
+            "next_obs": torch.randn(S, B, OBS, generator=g) * 5,
+            "action": torch.rand(S, B, 2, generator=g) * 2 - 1,
+            "skill": torch.nn.functional.normalize(torch.randn(S, B, skill_dim, generator=g), dim=-1),
+            "done": (torch.rand(S, B, generator=g) < 0.1).float(),
+        }
 
 
-def trained(name: str, S: int = 3, steps: int = 2):
+def trained(name: str, S: int = 3, steps: int = 2, precision: str = "fp32"):
     """(the batched agent, the single agents) after the same `steps` updates, each seed with its own noise."""
     singles = [single(name, s) for s in range(S)]
+    for a in singles:
+        a.precision = precision  # bf16: autocast of the actor's and critics' hidden matmuls
     batched = stack_agents([copy.deepcopy(a) for a in singles])
     batched.generators = [torch.Generator().manual_seed(100 + s) for s in range(S)]
     for s, a in enumerate(singles):
@@ -50,9 +59,11 @@ def trained(name: str, S: int = 3, steps: int = 2):
     return batched, singles, metrics
 
 
+@pytest.mark.parametrize("precision", ["fp32", "bf16"])
 @pytest.mark.parametrize("name", list(VARIANTS))
-def test_a_batched_update_is_bitwise_the_seeds_single_updates(name):
-    batched, singles, metrics = trained(name)
+def test_a_batched_update_is_bitwise_the_seeds_single_updates(name, precision):
+    batched, singles, metrics = trained(name, precision=precision)
+    assert batched.precision == precision
     for s, a in enumerate(singles):
         state, ref = seed_state(batched, a, s), a.training_state()
         assert state["modules"].keys() == ref["modules"].keys()
@@ -111,8 +122,17 @@ TIMING = ("sps", "wall_time")
 def tiny(name: str = "metra", **changes):
     base, variant = VARIANTS[name]
     # 4 epochs of 800 steps, updates from the third on, coverage evaluated after each
-    return preset(base).override(steps=3200, eval_every=1, grad_steps=10, hidden=(32, 32), partial_free_hidden=(16, 16),
-                                 threads=1, progress=False, **variant, **changes)
+    return preset(base).override(
+        steps=3200,
+        eval_every=1,
+        grad_steps=10,
+        hidden=(32, 32),
+        partial_free_hidden=(16, 16),
+        threads=1,
+        progress=False,
+        **variant,
+        **changes,
+    )
 
 
 def rows(folder):
@@ -128,9 +148,18 @@ def train_alone(cfg, out, resume=False):
         t.close()
 
 
+def first_difference(got: list[dict], want: list[dict]) -> tuple[int, str, str, str] | None:
+    for i, (g, w) in enumerate(zip(got, want)):
+        for k in w:
+            if g[k] != w[k]:
+                return i, k, g[k], w[k]
+    return None
+
 
 @pytest.mark.parametrize("name", list(VARIANTS))
 def test_each_seed_of_a_batched_run_is_bitwise_the_seed_trained_alone(tmp_path, name):
+    """Collection, updates and evaluation batched over seeds give each seed the metrics.csv of the seed alone,
+    every digit: the epoch-0 row and four epochs, with updates."""
     cfg = tiny(name)
     batch = SeedBatch(cfg, [3, 5], tmp_path / "batch")
     try:
@@ -140,8 +169,8 @@ def test_each_seed_of_a_batched_run_is_bitwise_the_seed_trained_alone(tmp_path, 
     for s in (3, 5):
         train_alone(cfg.override(seed=s), tmp_path / f"alone{s}")
         got, want = rows(seed_folder(tmp_path / "batch", s)), rows(tmp_path / f"alone{s}")
-        assert len(got) == 5 and got == want, s  # the epoch-0 row and four epochs, every digit
-        assert want[-1]["loss/critic"]  # the seed was updated, not only collected
+        assert len(got) == 5 and want[-1]["loss/critic"]
+        assert first_difference(got, want) is None, (s, first_difference(got, want))
 
 
 def test_a_seed_of_a_batched_run_resumes_alone_on_its_own_stream(tmp_path):
@@ -171,8 +200,25 @@ def test_a_seed_that_turns_non_finite_stops_alone_and_the_others_finish(tmp_path
 
     monkeypatch.setattr(SkillAgent, "update", poison_seed_1)
     out = tmp_path / "batch"
-    rc, stdout, err = cli(["train", "--preset", "arena-metra", "--seeds", "0", "1", "--out", str(out), "--no-progress",
-                           "--set", "steps=4000", "grad_steps=10", "hidden=32,32", "threads=1", "checkpoint_every=1"])
+    rc, stdout, err = cli(
+        [
+            "train",
+            "--preset",
+            "arena-metra",
+            "--seeds",
+            "0",
+            "1",
+            "--out",
+            str(out),
+            "--no-progress",
+            "--set",
+            "steps=4000",
+            "grad_steps=10",
+            "hidden=32,32",
+            "threads=1",
+            "checkpoint_every=1",
+        ]
+    )
     assert rc == 1
     assert "seed 1 stopped: non-finite" in err and "the other seeds go on" in err, err
     assert "done: seed 0, 4,000 env steps" in stdout, stdout

@@ -100,7 +100,7 @@ def base_trajectories(steps: int = 40) -> np.ndarray:
     """Three skills from near the origin: a curve, a straight dash and a hook (3, T+1, 2), off the cell edges."""
     t = np.linspace(0, 1, steps + 1)[:, None]
     start = np.array([0.03, 0.07])
-    curve = start + np.hstack([12 * t, 5 * t ** 2])
+    curve = start + np.hstack([12 * t, 5 * t**2])
     dash = start + np.hstack([3 * t, 9 * t])
     hook = start + np.hstack([7 * np.sin(3 * t), -4 * t])
     return np.stack([curve, dash, hook])
@@ -153,3 +153,24 @@ def test_the_arena_declares_the_action_the_set_measure_uses_and_without_one_it_i
     xy = orbit_of(base_trajectories())
     assert skill_set_asymmetry(xy, arena_symmetry())["set_asymmetry_cells"] == 0.0
     assert skill_set_asymmetry(xy, None) == {"set_asymmetry_cells": None, "set_asymmetry_trajectories": None}
+
+
+def test_the_report_tests_every_gisd_method_against_metra_and_the_gisd_variants_against_equivariant_sac():
+    from gisd.evaluation.report import comparison_pairs
+
+    algos = {
+        "maze metra": "metra",
+        "maze gisd-partial": "gisd",
+        "maze gisd-equivariant": "gisd",
+        "maze gisd-equivariant[trivial,rot1]": "gisd",
+    }
+    pairs = comparison_pairs(algos)
+    assert pairs[:3] == [
+        ("maze gisd-equivariant", "maze metra"),
+        ("maze gisd-equivariant[trivial,rot1]", "maze metra"),
+        ("maze gisd-partial", "maze metra"),
+    ]
+    assert ("maze gisd-partial", "maze gisd-equivariant") in pairs
+    assert ("maze gisd-equivariant[trivial,rot1]", "maze gisd-equivariant") in pairs
+    assert len(pairs) == 3 + 3 and all(a != b for a, b in pairs)
+    assert comparison_pairs({"arena metra": "metra"}) == []

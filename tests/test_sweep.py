@@ -23,8 +23,17 @@ import pytest
 
 from gisd.cli import main
 
-TINY = ["--steps", "1600", "--set", "hidden=16,16", "learning_starts=800", "grad_steps=2", "eval_every=1",
-        "eval_skills=4", "partial_free_hidden=8"]
+TINY = [
+    "--steps",
+    "1600",
+    "--set",
+    "hidden=16,16",
+    "learning_starts=800",
+    "grad_steps=2",
+    "eval_every=1",
+    "eval_skills=4",
+    "partial_free_hidden=8",
+]
 
 
 def sweep_args(out: Path, algos=("metra",), seeds=(0, 1), *extra: str) -> list[str]:
@@ -46,7 +55,9 @@ def worker_pids(run: Path) -> list[int]:
 
 
 def snapshot(folder: Path) -> dict:
-    return {p.relative_to(folder): (p.stat().st_mtime_ns, p.read_bytes()) for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        p.relative_to(folder): (p.stat().st_mtime_ns, p.read_bytes()) for p in sorted(folder.rglob("*")) if p.is_file()
+    }
 
 
 def assert_finished(run: Path, steps: int) -> None:
@@ -100,8 +111,9 @@ def test_batched_seeds_make_the_runs_a_sweep_of_single_runs_makes(tmp_path, caps
     capsys.readouterr()
     assert main(sweep_args(batched, ("metra",), (0, 1, 2), "--batch-seeds", "2", *TINY)) == 0
     assert "3 finished before, 0 to train" in capsys.readouterr().out
-    assert {k: v for k, v in snapshot(batched).items() if not str(k).startswith("coverage")} == \
-        {k: v for k, v in before.items() if not str(k).startswith("coverage")}
+    assert {k: v for k, v in snapshot(batched).items() if not str(k).startswith("coverage")} == {
+        k: v for k, v in before.items() if not str(k).startswith("coverage")
+    }
 
 
 def test_a_failing_run_is_reported_while_the_others_finish(tmp_path, capsys):
@@ -127,8 +139,12 @@ def test_a_killed_sweep_run_again_finishes_every_run_without_touching_the_finish
     args = sweep_args(tmp_path, ("metra",), (0, 1), "--workers", "1", *TINY, "checkpoint_every=1")
     args[args.index("1600")] = "4000"  # five epochs, a checkpoint after each
     first, second = tmp_path / "arena-metra-seed0", tmp_path / "arena-metra-seed1"
-    proc = subprocess.Popen([sys.executable, "-m", "gisd.cli", *args], start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gisd.cli", *args],
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         deadline = time.monotonic() + 150
         while not ((first / "done.json").exists() and list(second.glob("ckpt_*.pt"))):
@@ -161,11 +177,28 @@ def ray_head():
     port = free_port()
     log = open(temp / "head.log", "w")
     head = subprocess.Popen(
-        [sys.executable, "-m", "ray.scripts.scripts", "start", "--head", "--block", f"--port={port}",
-         "--node-ip-address=127.0.0.1", "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats",
-         f"--temp-dir={temp}", f"--ray-client-server-port={free_port()}", f"--dashboard-agent-listen-port={free_port()}",
-         "--object-store-memory=100000000"],
-        env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        [
+            sys.executable,
+            "-m",
+            "ray.scripts.scripts",
+            "start",
+            "--head",
+            "--block",
+            f"--port={port}",
+            "--node-ip-address=127.0.0.1",
+            "--num-cpus=2",
+            "--include-dashboard=false",
+            "--disable-usage-stats",
+            f"--temp-dir={temp}",
+            f"--ray-client-server-port={free_port()}",
+            f"--dashboard-agent-listen-port={free_port()}",
+            "--object-store-memory=100000000",
+        ],
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
     try:
         deadline = time.monotonic() + 120
         while "Ray runtime started" not in (temp / "head.log").read_text():
@@ -187,8 +220,13 @@ def ray_head():
 @pytest.mark.slow
 def test_two_seeds_train_as_ray_tasks_on_a_real_cluster(tmp_path, ray_head):
     address, env = ray_head
-    done = subprocess.run([sys.executable, "-m", "gisd.cli", *sweep_args(tmp_path, ("metra",), (0, 1), "--ray", address, *TINY)],
-                          env=env, capture_output=True, text=True, timeout=300)
+    done = subprocess.run(
+        [sys.executable, "-m", "gisd.cli", *sweep_args(tmp_path, ("metra",), (0, 1), "--ray", address, *TINY)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stdout + done.stderr
     assert "2 to train on the Ray cluster" in done.stdout
     runs = [tmp_path / "arena-metra-seed0", tmp_path / "arena-metra-seed1"]
@@ -207,11 +245,13 @@ def test_an_unreachable_or_foreign_ray_address_is_a_one_line_error_within_second
     assert err.count("\n") == 1 and "cannot reach the Ray cluster at 127.0.0.1:" in err, err
 
     server = socket.create_server(("127.0.0.1", 0))  # something that listens but speaks HTTP/1, not gRPC
+
     def answer():
         conn, _ = server.accept()
         with conn:
             conn.recv(64)
             conn.sendall(b"HTTP/1.1 400 Bad Request\r\n\r\n")
+
     threading.Thread(target=answer, daemon=True).start()
     try:
         assert main(sweep_args(tmp_path, ("metra",), (0,), "--ray", f"127.0.0.1:{server.getsockname()[1]}", *TINY)) == 2

@@ -13,29 +13,64 @@ import gisd
 from gisd.training.config import scaled_width
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-TINY = ["--steps", "1600", "--no-progress", "--set", "learning_starts=800", "grad_steps=2", "eval_every=1", "eval_skills=4",
-        "threads=1", "hidden=24,24"]
-
+TINY = [
+    "--steps",
+    "1600",
+    "--no-progress",
+    "--set",
+    "learning_starts=800",
+    "grad_steps=2",
+    "eval_every=1",
+    "eval_skills=4",
+    "threads=1",
+    "hidden=24,24",
+]
 
 
 def test_the_example_tripod_trains_from_the_cli_in_a_fresh_process_and_loads(tmp_path):
     out = tmp_path / "tripod"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(EXAMPLES), os.environ.get("PYTHONPATH", "")]))
-    done = subprocess.run([sys.executable, "-m", "gisd.cli", "train", "--env", "tripod:TripodEnv", "--algo", "gisd",
-                           "--out", str(out), *TINY], env=env, capture_output=True, text=True, timeout=300)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "gisd.cli",
+            "train",
+            "--env",
+            "tripod:TripodEnv",
+            "--algo",
+            "gisd",
+            "--out",
+            str(out),
+            *TINY,
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr
     assert "gisd on tripod:TripodEnv, 1,600 env steps" in done.stdout
     sys.path.insert(0, str(EXAMPLES))
     try:
         skills = gisd.load(out)
         assert skills.group.order == 3 and skills.config.env == "tripod:TripodEnv"
-        obs = np.stack([skills.symmetry.obs_rep.apply(skills.group.identity, np.random.default_rng(s).normal(
-            size=skills.symmetry.obs_rep.size)) for s in range(5)])
+        obs = np.stack(
+            [
+                skills.symmetry.obs_rep.apply(
+                    skills.group.identity, np.random.default_rng(s).normal(size=skills.symmetry.obs_rep.size)
+                )
+                for s in range(5)
+            ]
+        )
         z = skills.sample_skills(5)
         a = skills.act(obs, z)
         for g in skills.group:  # the loaded policy of the user's robot turns with C3
-            np.testing.assert_allclose(skills.act(skills.symmetry.act_obs(g, obs), skills.transform_skill(g, z)),
-                                       skills.symmetry.act_action(g, a), atol=1e-5)
+            np.testing.assert_allclose(
+                skills.act(skills.symmetry.act_obs(g, obs), skills.transform_skill(g, z)),
+                skills.symmetry.act_action(g, a),
+                atol=1e-5,
+            )
     finally:
         sys.path.remove(str(EXAMPLES))
 
@@ -52,12 +87,18 @@ def test_bad_user_environments_are_refused_with_the_reason(tmp_path, cli, monkey
         "    observation_space = gym.spaces.Box(-1, 1, (2,))\n    action_space = gym.spaces.Box(-1, 1, (2,))\n"
         "    max_episode_steps = 10\n"
         "class NoHorizon(Bare):\n    max_episode_steps = None\n"
-        "NOT_AN_ENV = 3\n")
+        "NOT_AN_ENV = 3\n"
+    )
     (tmp_path / "broken.py").write_text("raise RuntimeError('the robot is not plugged in')\n")
     monkeypatch.syspath_prepend(str(tmp_path))
-    cases = {"nosuchmodule:Robot": "cannot import nosuchmodule", "broken:Robot": "importing broken failed (RuntimeError: the robot",
-             "mine:Missing": "mine has no Missing", "mine:NOT_AN_ENV": "NOT_AN_ENV is not a Gymnasium environment class",
-             "mine:NoHorizon": "declares no max_episode_steps", "mine:Bare": "declares no Symmetry"}
+    cases = {
+        "nosuchmodule:Robot": "cannot import nosuchmodule",
+        "broken:Robot": "importing broken failed (RuntimeError: the robot",
+        "mine:Missing": "mine has no Missing",
+        "mine:NOT_AN_ENV": "NOT_AN_ENV is not a Gymnasium environment class",
+        "mine:NoHorizon": "declares no max_episode_steps",
+        "mine:Bare": "declares no Symmetry",
+    }
     for env, reason in cases.items():
         rc, _, err = cli(["train", "--env", env, "--algo", "gisd", "--out", str(tmp_path / "run"), *TINY])
         assert rc == 2 and reason in err, (env, err)

@@ -34,8 +34,15 @@ class Run:
     metrics: dict
 
 
-def train(preset: str = "arena-gisd", *, out=None, seed: int = 0, seeds: list[int] | None = None, resume: bool = False,
-          **changes) -> Run | list[Run]:
+def train(
+    preset: str = "arena-gisd",
+    *,
+    out=None,
+    seed: int = 0,
+    seeds: list[int] | None = None,
+    resume: bool = False,
+    **changes,
+) -> Run | list[Run]:
     """Train `preset` (any of `gisd.training.config.PRESETS`) with `changes` to its fields; one `Run`, or with
     `seeds` one per seed, trained together (`gisd.training.seed_batch`) into OUT/seed<N>."""
     from gisd.training.config import Config
@@ -91,8 +98,10 @@ class SkillPolicy:
             p.requires_grad_(False)
 
     def __repr__(self) -> str:
-        return (f"SkillPolicy({self.config.algo} on {self.config.env}, D = {self.skill_dim}, {self.env_steps:,} env steps, "
-                f"{self.folder})")
+        return (
+            f"SkillPolicy({self.config.algo} on {self.config.env}, D = {self.skill_dim}, {self.env_steps:,} env steps, "
+            f"{self.folder})"
+        )
 
     def sample_skills(self, n: int, seed: int = 0) -> np.ndarray:
         """n skills uniform on the unit sphere of R^D, as in training."""

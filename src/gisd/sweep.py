@@ -90,9 +90,15 @@ def group_by_seed(specs: list[RunSpec], size: int) -> list:
     items = []
     for same in by_config.values():
         for i in range(0, len(same), size):
-            chunk = tuple(same[i:i + size])
-            items.append(chunk[0] if len(chunk) == 1 else
-                         SeedGroup(f"{chunk[0].name.rsplit('-seed', 1)[0]}-seeds{'+'.join(str(s.config['seed']) for s in chunk)}", chunk))
+            chunk = tuple(same[i : i + size])
+            items.append(
+                chunk[0]
+                if len(chunk) == 1
+                else SeedGroup(
+                    f"{chunk[0].name.rsplit('-seed', 1)[0]}-seeds{'+'.join(str(s.config['seed']) for s in chunk)}",
+                    chunk,
+                )
+            )
     return items
 
 
@@ -116,9 +122,20 @@ def run_name(env: str, algo: str, seed: int) -> str:
     return f"{env}-{algo}-seed{seed}"
 
 
-def plan(env: str, algos: Iterable[str], seeds: Iterable[int], out, *, steps: int | None = None,
-         policy: str | None = None, irreps: str | None = None, device: str | None = None,
-         precision: str | None = None, overrides: Iterable[str] = (), threads: int = 1) -> list[RunSpec]:
+def plan(
+    env: str,
+    algos: Iterable[str],
+    seeds: Iterable[int],
+    out,
+    *,
+    steps: int | None = None,
+    policy: str | None = None,
+    irreps: str | None = None,
+    device: str | None = None,
+    precision: str | None = None,
+    overrides: Iterable[str] = (),
+    threads: int = 1,
+) -> list[RunSpec]:
     """The runs of a sweep, each config resolved as `gisd train --env ENV --algo A --seed S` would.
 
     :param policy: GISD's SAC variant (METRA runs ignore it, so it is not written into their configs).
@@ -137,9 +154,21 @@ def plan(env: str, algos: Iterable[str], seeds: Iterable[int], out, *, steps: in
                 raise UserError(f"seed must be in [0, 2**32), got {seed}")
             folder = (Path(out) / run_name(env, algo, seed)).absolute()
             gisd_only = algo == "gisd"
-            args = argparse.Namespace(preset=None, env=env, algo=algo, policy=policy if gisd_only else None,
-                                      irreps=irreps if gisd_only else None, steps=steps, seed=seed, device=device,
-                                      precision=precision, resume=False, out=folder, overrides=list(overrides), no_progress=True)
+            args = argparse.Namespace(
+                preset=None,
+                env=env,
+                algo=algo,
+                policy=policy if gisd_only else None,
+                irreps=irreps if gisd_only else None,
+                steps=steps,
+                seed=seed,
+                device=device,
+                precision=precision,
+                resume=False,
+                out=folder,
+                overrides=list(overrides),
+                no_progress=True,
+            )
             cfg, _ = resolve_config(args)
             # the run's share of the machine, for torch and for a simulator that steps in threads (on Ray a
             # worker sees every core of its node)
@@ -167,8 +196,10 @@ def run_state(spec: RunSpec) -> str:
         return "finished"
     logged = _metrics_rows(folder)
     if logged and not _checkpoint_epochs(folder) and int(logged[-1]["epoch"]) >= spec.config["checkpoint_every"]:
-        raise UserError(f"{folder}: metrics.csv logs {len(logged)} epochs but no checkpoint is left to resume from, "
-                        "and starting again would drop them; move the folder away to train it anew")
+        raise UserError(
+            f"{folder}: metrics.csv logs {len(logged)} epochs but no checkpoint is left to resume from, "
+            "and starting again would drop them; move the folder away to train it anew"
+        )
     return "unfinished"
 
 
@@ -213,8 +244,13 @@ def _summary(spec: RunSpec, status: str, t0: float) -> RunResult:
         marker = json.loads((folder / DONE).read_text())
     except (OSError, ValueError):
         marker = {"env_steps": _checkpointed_steps(folder), "coverage": _final_coverage(folder)}
-    return RunResult(spec.name, status, env_steps=int(marker.get("env_steps", 0)), coverage=marker.get("coverage"),
-                     seconds=time.monotonic() - t0)
+    return RunResult(
+        spec.name,
+        status,
+        env_steps=int(marker.get("env_steps", 0)),
+        coverage=marker.get("coverage"),
+        seconds=time.monotonic() - t0,
+    )
 
 
 # ------------------------------------------------------------------ one run, in the process that trains it
@@ -245,8 +281,11 @@ def _train(spec: RunSpec, t0: float) -> RunResult:
 
     folder = Path(spec.folder)
     cfg = Config.from_dict(spec.config)
-    print(f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} {spec.name}: {cfg.algo} on {cfg.env}, {cfg.steps:,} env steps, "
-          f"pid {os.getpid()}, {torch.get_num_threads()} torch thread(s)", flush=True)
+    print(
+        f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} {spec.name}: {cfg.algo} on {cfg.env}, {cfg.steps:,} env steps, "
+        f"pid {os.getpid()}, {torch.get_num_threads()} torch thread(s)",
+        flush=True,
+    )
     try:
         if run_state(spec) == "finished":  # finished by another sweep while this one waited
             return _summary(spec, "finished", t0)
@@ -262,8 +301,13 @@ def _train(spec: RunSpec, t0: float) -> RunResult:
         return RunResult(spec.name, "failed", error=_one_line(exc), seconds=time.monotonic() - t0)
     if trainer.env_steps < cfg.steps:  # a stop signal: the Trainer checkpointed and returned early
         print(f"stopped at {trainer.env_steps:,} env steps; the sweep resumes it", flush=True)
-        return RunResult(spec.name, "stopped", error=f"stopped at {trainer.env_steps:,} env steps",
-                         env_steps=trainer.env_steps, seconds=time.monotonic() - t0)
+        return RunResult(
+            spec.name,
+            "stopped",
+            error=f"stopped at {trainer.env_steps:,} env steps",
+            env_steps=trainer.env_steps,
+            seconds=time.monotonic() - t0,
+        )
     _mark_done(folder, trainer)
     return _summary(spec, "done", t0)
 
@@ -271,8 +315,13 @@ def _train(spec: RunSpec, t0: float) -> RunResult:
 def _mark_done(folder: Path, trainer) -> None:
     from gisd.training.checkpoint import atomic_write_text
 
-    marker = {"env_steps": trainer.env_steps, "epoch": trainer.epoch, "steps": trainer.cfg.steps,
-              "coverage": _final_coverage(folder), "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    marker = {
+        "env_steps": trainer.env_steps,
+        "epoch": trainer.epoch,
+        "steps": trainer.cfg.steps,
+        "coverage": _final_coverage(folder),
+        "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
     atomic_write_text(folder / DONE, json.dumps(marker, indent=2) + "\n")
     print(f"finished {folder.name}: {trainer.env_steps:,} env steps, coverage {marker['coverage']}", flush=True)
 
@@ -313,11 +362,17 @@ def run_group(group: SeedGroup) -> list[RunResult]:
                 stack.enter_context(_output_to(Path(todo[0].folder) / LOG))
                 results.update(_train_group(todo, t0))
         except UserError as exc:
-            results.update({s.name: RunResult(s.name, "failed", error=_one_line(exc)) for s in todo if s.name not in results})
+            results.update(
+                {s.name: RunResult(s.name, "failed", error=_one_line(exc)) for s in todo if s.name not in results}
+            )
         except KeyboardInterrupt:
-            results.update({s.name: RunResult(s.name, "stopped", error="interrupted") for s in todo if s.name not in results})
+            results.update(
+                {s.name: RunResult(s.name, "stopped", error="interrupted") for s in todo if s.name not in results}
+            )
         except Exception as exc:
-            results.update({s.name: RunResult(s.name, "failed", error=_one_line(exc)) for s in todo if s.name not in results})
+            results.update(
+                {s.name: RunResult(s.name, "failed", error=_one_line(exc)) for s in todo if s.name not in results}
+            )
     return [results[s.name] for s in group.specs]
 
 
@@ -327,11 +382,16 @@ def _train_group(specs: list[RunSpec], t0: float) -> dict[str, RunResult]:
 
     cfg = Config.from_dict(specs[0].config)
     seeds = [s.config["seed"] for s in specs]
-    print(f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} {', '.join(s.name for s in specs)}: one seed batch, {cfg.algo} on "
-          f"{cfg.env}, {cfg.steps:,} env steps, pid {os.getpid()}", flush=True)
+    print(
+        f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} {', '.join(s.name for s in specs)}: one seed batch, {cfg.algo} on "
+        f"{cfg.env}, {cfg.steps:,} env steps, pid {os.getpid()}",
+        flush=True,
+    )
     for spec in specs[1:]:
         with suppress(OSError), open(Path(spec.folder) / LOG, "a") as log:
-            log.write(f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} trained in a seed batch: see {Path(specs[0].folder) / LOG}\n")
+            log.write(
+                f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} trained in a seed batch: see {Path(specs[0].folder) / LOG}\n"
+            )
     try:
         batch = SeedBatch(cfg, seeds, folders=[Path(s.folder) for s in specs], resume=True)
     except UserError as exc:
@@ -349,10 +409,17 @@ def _train_group(specs: list[RunSpec], t0: float) -> dict[str, RunResult]:
     out = {}
     for spec, run in zip(specs, batch.runs):
         if run.cfg.seed in batch.failed:
-            out[spec.name] = RunResult(spec.name, "failed", error=batch.failed[run.cfg.seed], seconds=time.monotonic() - t0)
+            out[spec.name] = RunResult(
+                spec.name, "failed", error=batch.failed[run.cfg.seed], seconds=time.monotonic() - t0
+            )
         elif run.env_steps < cfg.steps:
-            out[spec.name] = RunResult(spec.name, "stopped", error=f"stopped at {run.env_steps:,} env steps",
-                                       env_steps=run.env_steps, seconds=time.monotonic() - t0)
+            out[spec.name] = RunResult(
+                spec.name,
+                "stopped",
+                error=f"stopped at {run.env_steps:,} env steps",
+                env_steps=run.env_steps,
+                seconds=time.monotonic() - t0,
+            )
         else:
             _mark_done(Path(spec.folder), run)
             out[spec.name] = _summary(spec, "done", t0)
@@ -406,8 +473,14 @@ def _one_line(exc: BaseException) -> str:
 Report = Callable[[str], None]
 
 
-def run_sweep(specs: list[RunSpec], *, workers: int | None = None, ray_address: str | None = None,
-              report: Report = print, batch_seeds: int = 1) -> list[RunResult]:
+def run_sweep(
+    specs: list[RunSpec],
+    *,
+    workers: int | None = None,
+    ray_address: str | None = None,
+    report: Report = print,
+    batch_seeds: int = 1,
+) -> list[RunResult]:
     """Train every run that is not finished, `workers` at a time; results in the order of `specs`.
 
     Locally (no `ray_address`) `workers` defaults to the usable cores divided by the threads per run.
@@ -431,8 +504,10 @@ def run_sweep(specs: list[RunSpec], *, workers: int | None = None, ray_address: 
             resuming += state == "unfinished"
     finished = sum(r.status == "finished" for r in results.values())
     where = f"the Ray cluster at {ray_address}" if ray_address else "local worker processes"
-    report(f"sweep: {len(specs)} run{'s' * (len(specs) != 1)}, {finished} finished before, {len(todo)} to train"
-           f"{f' ({resuming} resuming)' if resuming else ''} on {where}")
+    report(
+        f"sweep: {len(specs)} run{'s' * (len(specs) != 1)}, {finished} finished before, {len(todo)} to train"
+        f"{f' ({resuming} resuming)' if resuming else ''} on {where}"
+    )
     if todo:
         run = _run_ray if ray_address else _run_local
         for result in run(group_by_seed(todo, batch_seeds), workers, ray_address, report):
@@ -469,13 +544,15 @@ def _run_local(specs: list, workers: int | None, _address, report: Report) -> li
     cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     workers = min(workers or max(1, _usable_cores() // threads), len(specs))
     pin = bool(cores) and workers * threads <= len(cores)
-    report(f"  {workers} worker process(es), {threads} thread(s) each" + (", pinned to cores of their own" if pin else ""))
+    report(
+        f"  {workers} worker process(es), {threads} thread(s) each" + (", pinned to cores of their own" if pin else "")
+    )
     pending, running, free, results = list(specs), {}, list(range(workers)), []
 
     def start(spec: RunSpec) -> None:
         slot = free.pop(0)
         recv, send = ctx.Pipe(duplex=False)
-        mine = cores[slot * threads:(slot + 1) * threads] if pin else None
+        mine = cores[slot * threads : (slot + 1) * threads] if pin else None
         p = ctx.Process(target=_worker, args=(spec, mine, send), name=f"gisd-sweep {spec.name}")
         p.start()
         send.close()
@@ -495,8 +572,10 @@ def _run_local(specs: list, workers: int | None, _address, report: Report) -> li
             got = [RunResult(name, "stopped", error="killed") for name in names(spec)]
         elif got is None:
             how = f"signal {-p.exitcode}" if p.exitcode and p.exitcode < 0 else f"exit code {p.exitcode}"
-            got = [RunResult(name, "failed", error=f"its worker process died ({how}); see {Path(spec.folder) / LOG}")
-                   for name in names(spec)]
+            got = [
+                RunResult(name, "failed", error=f"its worker process died ({how}); see {Path(spec.folder) / LOG}")
+                for name in names(spec)
+            ]
         for result in got:
             report(_line(result))
         results.extend(got)
@@ -580,8 +659,11 @@ def probe_ray(address: str, timeout: float = RAY_PROBE_TIMEOUT_S) -> None:
     except OSError as exc:
         raise UserError(f"cannot reach the Ray cluster at {address}: {exc.strerror or exc}") from None
     if len(head) < 4 or head[3] != 0x04:
-        expected = ("its Ray Client server (ray://HOST:10001)" if client
-                    else "the GCS port of its head (6379 unless `ray start --port` said otherwise)")
+        expected = (
+            "its Ray Client server (ray://HOST:10001)"
+            if client
+            else "the GCS port of its head (6379 unless `ray start --port` said otherwise)"
+        )
         raise UserError(f"{address} answers, but not as a Ray cluster; give {expected}")
 
 
@@ -592,7 +674,9 @@ def _run_ray(specs: list[RunSpec], workers: int | None, address: str, report: Re
         # a fresh worker process per run (max_calls=1), as locally; a crashed one is reported, not retried:
         # running the sweep again resumes it from its checkpoint
         task = ray.remote(max_calls=1, max_retries=0)(run_item)
-        report(f"  {ray.cluster_resources().get('CPU', 0):g} CPUs in the cluster, {max(s.threads for s in specs)} per run")
+        report(
+            f"  {ray.cluster_resources().get('CPU', 0):g} CPUs in the cluster, {max(s.threads for s in specs)} per run"
+        )
         pending, running = list(specs), {}
         try:
             while pending or running:
@@ -648,7 +732,11 @@ def write_coverage(runs: list[Path], out, title: str = "") -> tuple[Path, Path] 
             w.writerow([name, int(xi), f"{m:.6g}", f"{s:.6g}", seeds[name]])
     csv_path, png_path = out / "coverage.csv", out / "coverage.png"
     atomic_write_text(csv_path, buf.getvalue())
-    plot_curves({f"{name} ({seeds[name]} seeds)": c for name, c in curves.items()}, png_path,
-                xlabel="environment steps", ylabel="coverage (cells)",
-                title=title or "coverage, mean ± standard error over seeds")
+    plot_curves(
+        {f"{name} ({seeds[name]} seeds)": c for name, c in curves.items()},
+        png_path,
+        xlabel="environment steps",
+        ylabel="coverage (cells)",
+        title=title or "coverage, mean ± standard error over seeds",
+    )
     return csv_path, png_path

@@ -30,8 +30,14 @@ def dual_loss(log_dual_lam: torch.Tensor, penalty: torch.Tensor) -> torch.Tensor
     return log_dual_lam * penalty.detach().mean(-1)
 
 
-def bellman_target(reward: torch.Tensor, next_q: torch.Tensor, next_log_prob: torch.Tensor, alpha: torch.Tensor,
-                   discount: float, done: torch.Tensor | None = None) -> torch.Tensor:
+def bellman_target(
+    reward: torch.Tensor,
+    next_q: torch.Tensor,
+    next_log_prob: torch.Tensor,
+    alpha: torch.Tensor,
+    discount: float,
+    done: torch.Tensor | None = None,
+) -> torch.Tensor:
     # y = r + γ (1 − d) (min_i Q̄_i(s', a') − α log π(a' | s')),  a' ~ π(· | s'); d = 1 on a path's stored last step
     not_done = 1.0 if done is None else 1.0 - done
     return reward + discount * not_done * (next_q - alpha.detach() * next_log_prob)

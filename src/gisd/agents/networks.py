@@ -78,14 +78,19 @@ class NetworkStyle:
         """(hidden, output) layer inits of a network in `role`: `actor`, `phi` or `critic`."""
         if self.init == "torch":
             return "torch", "torch"
-        return {"actor": ("xavier_uniform", "xavier_normal"), "phi": ("xavier_uniform", "xavier_uniform"),
-                "critic": ("xavier_normal", "xavier_normal")}[role]
+        return {
+            "actor": ("xavier_uniform", "xavier_normal"),
+            "phi": ("xavier_uniform", "xavier_uniform"),
+            "critic": ("xavier_normal", "xavier_normal"),
+        }[role]
 
 
 METRA_STYLE = NetworkStyle()
 
 
-def hidden_layers(in_dim: int, hidden: tuple[int, ...], activation=nn.ReLU, init: str = "torch", members: int = 1) -> list[nn.Module]:
+def hidden_layers(
+    in_dim: int, hidden: tuple[int, ...], activation=nn.ReLU, init: str = "torch", members: int = 1
+) -> list[nn.Module]:
     # the input layer computes in float32 also under autocast (gisd.nn.precision)
     layers, d = [], in_dim
     for i, h in enumerate(hidden):
@@ -94,8 +99,15 @@ def hidden_layers(in_dim: int, hidden: tuple[int, ...], activation=nn.ReLU, init
     return layers
 
 
-def mlp(in_dim: int, out_dim: int, hidden: tuple[int, ...], activation=nn.ReLU, init: str = "torch",
-        out_init: str | None = None, members: int = 1) -> nn.Sequential:
+def mlp(
+    in_dim: int,
+    out_dim: int,
+    hidden: tuple[int, ...],
+    activation=nn.ReLU,
+    init: str = "torch",
+    out_init: str | None = None,
+    members: int = 1,
+) -> nn.Sequential:
     """An MLP of `members` independent networks (`gisd.nn.members`); the output layer computes in float32
     also under autocast."""
     last = hidden[-1] if len(hidden) else in_dim
@@ -138,14 +150,18 @@ class Trunk(nn.Module):
         return self.module(obs)
 
 
-def make_trunk(obs_shape: tuple[int, ...], obs_rep: Representation | None, group, equivariant: bool, normalizer: Normalizer) -> Trunk:
+def make_trunk(
+    obs_shape: tuple[int, ...], obs_rep: Representation | None, group, equivariant: bool, normalizer: Normalizer
+) -> Trunk:
     """Vector observations pass through the normaliser; pixel stacks through a CNN (one per network, as METRA)."""
     if len(obs_shape) == 1:
         return Trunk(normalizer, obs_shape[0], obs_rep if equivariant else None)
     if equivariant:
         cnn = FlipEquivariantCNN(in_channels=obs_shape[0], image_size=obs_shape[-1])
         if group != cnn.group:
-            raise ValueError(f"equivariant pixel encoders exist for the image flip (D1); the environment's group is {group.name}")
+            raise ValueError(
+                f"equivariant pixel encoders exist for the image flip (D1); the environment's group is {group.name}"
+            )
         return Trunk(cnn, cnn.out_rep.size, cnn.out_rep)
     cnn = PixelEncoder(in_channels=obs_shape[0], image_size=obs_shape[-1])
     return Trunk(cnn, cnn.out_dim, None)
@@ -155,8 +171,9 @@ def make_trunk(obs_shape: tuple[int, ...], obs_rep: Representation | None, group
 class Phi(nn.Module):
     """The state encoder φ (METRA) or φ_F (GISD): obs → R^D."""
 
-    def __init__(self, trunk: Trunk, skill_dim: int, hidden, skill_rep: Representation | None,
-                 style: NetworkStyle = METRA_STYLE):
+    def __init__(
+        self, trunk: Trunk, skill_dim: int, hidden, skill_rep: Representation | None, style: NetworkStyle = METRA_STYLE
+    ):
         super().__init__()
         self.trunk = trunk
         init, out_init = style.inits("phi")
@@ -197,8 +214,15 @@ class EquivariantActor(PlainActor):
     def __init__(self, in_rep: Representation, action_rep: Representation, hidden, style: NetworkStyle = METRA_STYLE):
         nn.Module.__init__(self)
         init, out_init = style.inits("actor")
-        self.net = EquivariantGaussianPolicy(in_rep, action_rep, hidden=hidden, activation=style.activation, init=init,
-                                             out_init=out_init, log_std=style.log_std)
+        self.net = EquivariantGaussianPolicy(
+            in_rep,
+            action_rep,
+            hidden=hidden,
+            activation=style.activation,
+            init=init,
+            out_init=out_init,
+            log_std=style.log_std,
+        )
 
     def forward(self, x):
         return self.net(x)
@@ -236,8 +260,14 @@ class PartialActor(PlainActor):
     """PE-SAC actor: μ = (1 - λ_π) μ_eq + λ_π μ_free, the same mix for the log-std, with λ_π read off the
     critic's gate at the equivariant actor's action (see the module docstring)."""
 
-    def __init__(self, in_rep: Representation, action_rep: Representation, hidden, free_hidden=(256, 256),
-                 style: NetworkStyle = METRA_STYLE):
+    def __init__(
+        self,
+        in_rep: Representation,
+        action_rep: Representation,
+        hidden,
+        free_hidden=(256, 256),
+        style: NetworkStyle = METRA_STYLE,
+    ):
         nn.Module.__init__(self)
         self.equivariant = EquivariantActor(in_rep, action_rep, hidden, style)
         self.free = PlainActor(in_rep.size, action_rep.size, free_hidden, style)
@@ -301,8 +331,16 @@ class PartialCritic(nn.Module):
     Equivariant SAC: the mixtures equal the equivariant actor and the invariant critic to ~`gate_init`, and
     the gate opens only where training finds the symmetry broken."""
 
-    def __init__(self, in_rep: Representation, hidden, free_hidden=(256, 256), gate_hidden=(256,), tolerance: float = 0.1,
-                 style: NetworkStyle = METRA_STYLE, gate_init: float = 1e-4):
+    def __init__(
+        self,
+        in_rep: Representation,
+        hidden,
+        free_hidden=(256, 256),
+        gate_hidden=(256,),
+        tolerance: float = 0.1,
+        style: NetworkStyle = METRA_STYLE,
+        gate_init: float = 1e-4,
+    ):
         super().__init__()
         if not 0 < gate_init < 1:
             raise ValueError(f"gate_init must be in (0, 1), got {gate_init}")
@@ -330,7 +368,10 @@ class PartialCritic(nn.Module):
         free_err = ((q_free - target) ** 2).mean(-1)
         with torch.no_grad():
             d2 = (q_free - self.average(self.free.net, x).squeeze(-1)) ** 2
-            noise = self.tolerance * target.var(-1) + free_err
+            # the spread of each run's targets as a 1-D reduction, as one run's (B,) targets are reduced (a row
+            # of a 2-D tensor may be summed in another order)
+            spread = target.var() if target.dim() == 1 else torch.stack([t.var() for t in target.unbind(0)])
+            noise = self.tolerance * spread + free_err
             lam_target = gate_target(d2, noise.unsqueeze(-1) if noise.dim() else noise)
         with no_autocast(x.device.type):  # (autocast refuses binary cross-entropy)
             gate_loss = nn.functional.binary_cross_entropy(self.gate(x), lam_target, reduction="none").mean(-1)
@@ -373,8 +414,13 @@ def first_twin_gate(critic: "SkillCritic"):
     x is the actor's input (B, ·), or (S, B, ·) for the seeds of `critic.seeds`."""
 
     def gate(x, a):
-        lam = critic.head.gate(critic.to_twins(torch.cat([x, a], dim=-1)))  # (2, B) or (2S, B)
-        return lam[0] if critic.seeds is None else lam[::2]
+        head = critic.head
+        logit = head.gate_net(critic.to_twins(torch.cat([x, a], dim=-1)))  # (2, B, 1) or (2S, B, 1)
+        if critic.seeds is None:
+            return torch.sigmoid(logit).squeeze(-1)[0]
+        # each seed's sigmoid over its own pair of twins: a vectorised sigmoid may round an element by where
+        # it falls in the tensor, and acting gives it a few elements only
+        return torch.stack([torch.sigmoid(pair).squeeze(-1)[0] for pair in logit.unflatten(0, (critic.seeds, 2))])
 
     return gate
 
@@ -433,9 +479,21 @@ class SkillCritic(nn.Module):
         return self.head.free_value(self.inputs(obs, z, a))
 
 
-def build_networks(*, obs_shape, action_dim: int, skill_dim: int, hidden, algo: str, policy: str, symmetry,
-                   skill_rep: Representation | None, normalizer_stats=None, free_hidden=(256, 256),
-                   gate_tolerance: float = 0.1, style: NetworkStyle = METRA_STYLE):
+def build_networks(
+    *,
+    obs_shape,
+    action_dim: int,
+    skill_dim: int,
+    hidden,
+    algo: str,
+    policy: str,
+    symmetry,
+    skill_rep: Representation | None,
+    normalizer_stats=None,
+    free_hidden=(256, 256),
+    gate_tolerance: float = 0.1,
+    style: NetworkStyle = METRA_STYLE,
+):
     """φ, actor and the twin critics (one network of 2 members, `twin_critic`) for METRA (algo='metra') or
     GISD (algo='gisd', with `policy`)."""
     group = symmetry.group if symmetry is not None else None
@@ -445,7 +503,9 @@ def build_networks(*, obs_shape, action_dim: int, skill_dim: int, hidden, algo: 
         return Normalizer(*normalizer_stats) if normalizer_stats is not None else Normalizer()
 
     gisd = algo == "gisd"
-    phi = Phi(make_trunk(obs_shape, obs_rep, group, gisd, normalizer()), skill_dim, hidden, skill_rep if gisd else None, style)
+    phi = Phi(
+        make_trunk(obs_shape, obs_rep, group, gisd, normalizer()), skill_dim, hidden, skill_rep if gisd else None, style
+    )
     symmetric_policy = gisd and policy in ("equivariant", "partial")
 
     def actor():
@@ -455,7 +515,9 @@ def build_networks(*, obs_shape, action_dim: int, skill_dim: int, hidden, algo: 
         in_rep = direct_sum([trunk.out_rep, skill_rep])
         if policy == "equivariant":
             return SkillActor(trunk, EquivariantActor(in_rep, symmetry.action_rep, hidden, style))
-        return SkillActor(trunk, PartialActor(in_rep, symmetry.action_rep, hidden, free_hidden=free_hidden, style=style))
+        return SkillActor(
+            trunk, PartialActor(in_rep, symmetry.action_rep, hidden, free_hidden=free_hidden, style=style)
+        )
 
     def critic():
         trunk = make_trunk(obs_shape, obs_rep, group, symmetric_policy, normalizer())
@@ -464,7 +526,9 @@ def build_networks(*, obs_shape, action_dim: int, skill_dim: int, hidden, algo: 
         in_rep = direct_sum([trunk.out_rep, skill_rep, symmetry.action_rep])
         if policy == "equivariant":
             return SkillCritic(trunk, InvariantCritic(in_rep, hidden, style))
-        return SkillCritic(trunk, PartialCritic(in_rep, hidden, free_hidden=free_hidden, tolerance=gate_tolerance, style=style))
+        return SkillCritic(
+            trunk, PartialCritic(in_rep, hidden, free_hidden=free_hidden, tolerance=gate_tolerance, style=style)
+        )
 
     pi, q = actor(), twin_critic(critic)
     if policy == "partial" and gisd:

@@ -94,12 +94,23 @@ class SoftActorCritic(Learner):
         axis (S, B, ·), α is (S,), and each seed's noise comes from its own generator in `generators`.
     """
 
-    def __init__(self, actor, critic, *, discount: float, tau: float, alpha_init: float, target_entropy: float,
-                 seeds: int | None = None):
+    def __init__(
+        self,
+        actor,
+        critic,
+        *,
+        discount: float,
+        tau: float,
+        alpha_init: float,
+        target_entropy: float,
+        seeds: int | None = None,
+    ):
         super().__init__()
         twins = 2 * (seeds or 1)
         if members_of(critic) != twins:
-            raise ValueError(f"SAC needs twin critics, one network of {twins} members (twin_critic); got {members_of(critic)}")
+            raise ValueError(
+                f"SAC needs twin critics, one network of {twins} members (twin_critic); got {members_of(critic)}"
+            )
         self.actor, self.critic = actor, critic
         self.target = copy.deepcopy(critic)
         for p in self.target.parameters():
@@ -131,8 +142,9 @@ class SoftActorCritic(Learner):
         if self.seeds is None:
             (g,) = self.generators
             return torch.randn(mean.shape, generator=g, device=mean.device, dtype=mean.dtype)
-        return torch.stack([torch.randn(mean.shape[1:], generator=g, device=mean.device, dtype=mean.dtype)
-                            for g in self.generators])
+        return torch.stack(
+            [torch.randn(mean.shape[1:], generator=g, device=mean.device, dtype=mean.dtype) for g in self.generators]
+        )
 
     def sample(self, mean: torch.Tensor, log_std: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return tanh_gaussian_sample(mean, log_std, noise=self.noise(mean))
@@ -151,8 +163,9 @@ class SoftActorCritic(Learner):
         """Losses of further policies trained beside the actor, inside the actor step (critics frozen)."""
         return 0.0
 
-    def sac_update(self, x: tuple, action: torch.Tensor, reward: torch.Tensor, next_x: tuple,
-                   done: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    def sac_update(
+        self, x: tuple, action: torch.Tensor, reward: torch.Tensor, next_x: tuple, done: torch.Tensor | None = None
+    ) -> dict[str, torch.Tensor]:
         """One step of the critics, the actor, α and the targets on transitions (x, a, r, x′, d), d = 1 where
         x′ ends a stored path (no bootstrap); returns detached scalars for logging."""
         with torch.no_grad():
@@ -167,12 +180,20 @@ class SoftActorCritic(Learner):
         # the critics only pass gradients to the action: their own weights need none here
         with frozen(self.critic):
             new_action, log_prob = self.sample(*self.actor(*x))
-            actor_loss = losses.actor_loss(self.min_q(*x, new_action), log_prob, alpha) + self.extra_actor_loss(x, alpha)
+            actor_loss = losses.actor_loss(self.min_q(*x, new_action), log_prob, alpha) + self.extra_actor_loss(
+                x, alpha
+            )
             self._step("actor", actor_loss)
 
         alpha_loss = losses.alpha_loss(self.per_seed(self.log_alpha), log_prob, self.target_entropy)
         self._step("alpha", alpha_loss)
 
         losses.polyak_update(self.target, self.critic, self.tau)
-        return {"loss/critic": critic_loss.detach(), "loss/actor": actor_loss.detach(), "loss/alpha": alpha_loss.detach(),
-                "alpha": alpha_now, "q": target.mean(-1), "entropy": -log_prob.mean(-1).detach()}
+        return {
+            "loss/critic": critic_loss.detach(),
+            "loss/actor": actor_loss.detach(),
+            "loss/alpha": alpha_loss.detach(),
+            "alpha": alpha_now,
+            "q": target.mean(-1),
+            "entropy": -log_prob.mean(-1).detach(),
+        }

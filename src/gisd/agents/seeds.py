@@ -34,10 +34,23 @@ def stack_agents(agents: list[SkillAgent]) -> SkillAgent:
     critic.seeds = len(agents)
     opt = first.optimizers["phi"].param_groups[0]
     batched = SkillAgent(
-        stack_members([a.phi for a in agents]), stack_members([a.actor for a in agents]), critic,
-        action_dim=first.action_dim, skill_dim=first.skill_dim, lr=opt["lr"], discount=first.discount, tau=first.tau,
-        alpha_init=1.0, target_entropy=first.target_entropy, dual_lam_init=1.0, dual_slack=first.dual_slack,
-        constraint=first.constraint, device=first.device, precision=first.precision, seeds=len(agents))
+        stack_members([a.phi for a in agents]),
+        stack_members([a.actor for a in agents]),
+        critic,
+        action_dim=first.action_dim,
+        skill_dim=first.skill_dim,
+        lr=opt["lr"],
+        discount=first.discount,
+        tau=first.tau,
+        alpha_init=1.0,
+        target_entropy=first.target_entropy,
+        dual_lam_init=1.0,
+        dual_slack=first.dual_slack,
+        constraint=first.constraint,
+        device=first.device,
+        precision=first.precision,
+        seeds=len(agents),
+    )
     if hasattr(batched.actor.head, "follow"):  # PE-SAC: each seed's actor follows its own first twin's gate
         batched.actor.head.follow(first_twin_gate(batched.critic))
     batched.load_training_state(_stack_states([a.training_state() for a in agents], batched.training_state()))
@@ -50,11 +63,16 @@ def seed_state(batched: SkillAgent, template: SkillAgent, s: int) -> dict:
     if S is None or not 0 <= s < S:
         raise ValueError(f"seed index {s} of an agent of {S} seeds")
     state, ones = batched.training_state(), template.training_state()
-    out = {"modules": {k: _member(state["modules"][k], one, S, s) for k, one in ones["modules"].items()}, "optimizers": {}}
+    out = {
+        "modules": {k: _member(state["modules"][k], one, S, s) for k, one in ones["modules"].items()},
+        "optimizers": {},
+    }
     for name, opt in state["optimizers"].items():
         params = [p for g in template.optimizers[name].param_groups for p in g["params"]]
-        per_param = {i: {f: v.clone() if f == "step" else _member(v, params[i], S, s) for f, v in fields.items()}
-                     for i, fields in opt["state"].items()}
+        per_param = {
+            i: {f: v.clone() if f == "step" else _member(v, params[i], S, s) for f, v in fields.items()}
+            for i, fields in opt["state"].items()
+        }
         out["optimizers"][name] = {"state": per_param, "param_groups": ones["optimizers"][name]["param_groups"]}
     return out
 
@@ -67,7 +85,7 @@ def _member(t: torch.Tensor, one: torch.Tensor, S: int, s: int) -> torch.Tensor:
     if one.dim() == 0:  # λ, α
         return t[s].clone()
     k = one.shape[0]  # the members a seed holds: 1, or 2 for the twin critics
-    return t[s * k:(s + 1) * k].clone()
+    return t[s * k : (s + 1) * k].clone()
 
 
 def _combine(ts: list[torch.Tensor], like: torch.Tensor) -> torch.Tensor:
@@ -79,13 +97,17 @@ def _combine(ts: list[torch.Tensor], like: torch.Tensor) -> torch.Tensor:
 
 def _stack_states(states: list[dict], like: dict) -> dict:
     """The single agents' training states as the batched agent's (`like` gives its shapes and param groups)."""
-    out = {"modules": {k: _combine([st["modules"][k] for st in states], t) for k, t in like["modules"].items()},
-           "optimizers": {}}
+    out = {
+        "modules": {k: _combine([st["modules"][k] for st in states], t) for k, t in like["modules"].items()},
+        "optimizers": {},
+    }
     for name, opt in like["optimizers"].items():
         per_param = {}
         for i, first in states[0]["optimizers"][name]["state"].items():
             fields = [st["optimizers"][name]["state"][i] for st in states]
-            per_param[i] = {f: v.clone() if f == "step" else _stack_members([fs[f] for fs in fields]) for f, v in first.items()}
+            per_param[i] = {
+                f: v.clone() if f == "step" else _stack_members([fs[f] for fs in fields]) for f, v in first.items()
+            }
         out["optimizers"][name] = {"state": per_param, "param_groups": opt["param_groups"]}
     return out
 

@@ -27,22 +27,45 @@ class NonFiniteError(RuntimeError):
 
 
 class SkillAgent(SoftActorCritic):
-    def __init__(self, phi, actor, critic, *, action_dim: int, skill_dim: int, lr: float, discount: float,
-                 tau: float, alpha_init: float, target_entropy: float, dual_lam_init: float, dual_slack: float,
-                 constraint: str, device: torch.device, precision: str = "fp32", seeds: int | None = None):
-        super().__init__(actor, critic, discount=discount, tau=tau, alpha_init=alpha_init,
-                         target_entropy=target_entropy, seeds=seeds)
+    def __init__(
+        self,
+        phi,
+        actor,
+        critic,
+        *,
+        action_dim: int,
+        skill_dim: int,
+        lr: float,
+        discount: float,
+        tau: float,
+        alpha_init: float,
+        target_entropy: float,
+        dual_lam_init: float,
+        dual_slack: float,
+        constraint: str,
+        device: torch.device,
+        precision: str = "fp32",
+        seeds: int | None = None,
+    ):
+        super().__init__(
+            actor, critic, discount=discount, tau=tau, alpha_init=alpha_init, target_entropy=target_entropy, seeds=seeds
+        )
         if precision not in PRECISIONS:
             raise ValueError(f"unknown precision {precision!r}; valid: {', '.join(PRECISIONS)}")
         self.precision = precision
         self.phi = phi
-        self.log_dual_lam = torch.nn.Parameter(torch.full(() if seeds is None else (seeds,), float(np.log(dual_lam_init))))
+        self.log_dual_lam = torch.nn.Parameter(
+            torch.full(() if seeds is None else (seeds,), float(np.log(dual_lam_init)))
+        )
         self.skill_dim, self.action_dim = skill_dim, action_dim
         self.dual_slack, self.constraint = dual_slack, constraint
         self.to(device)
         self.device = device
-        self.optimizers = {"phi": make_adam(self.phi.parameters(), lr, device), "dual": make_adam([self.log_dual_lam], lr, device),
-                           **self.sac_optimizers(lr, device)}
+        self.optimizers = {
+            "phi": make_adam(self.phi.parameters(), lr, device),
+            "dual": make_adam([self.log_dual_lam], lr, device),
+            **self.sac_optimizers(lr, device),
+        }
 
     # ---------------------------------------------------------------- acting
     def sample_skills(self, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -100,8 +123,12 @@ class SkillAgent(SoftActorCritic):
         sac = self.sac_update((obs, z), action, r, (next_obs, z), batch.get("done"))
         sac.pop("q")
         return {
-            "loss/phi": phi_loss.detach(), "loss/dual": dual_loss.detach(), **sac, "reward": r.mean(-1),
-            "dual_lam": dual_lam.detach(), "phi_step": ((phi_next - phi_s) ** 2).sum(-1).sqrt().mean(-1).detach(),
+            "loss/phi": phi_loss.detach(),
+            "loss/dual": dual_loss.detach(),
+            **sac,
+            "reward": r.mean(-1),
+            "dual_lam": dual_lam.detach(),
+            "phi_step": ((phi_next - phi_s) ** 2).sum(-1).sqrt().mean(-1).detach(),
         }
 
     def extra_actor_loss(self, x, alpha):
@@ -121,7 +148,6 @@ class SkillAgent(SoftActorCritic):
             both = self.phi(torch.cat([obs, next_obs], dim=-2))
         n = obs.shape[-2]
         return both[..., :n, :], both[..., n:, :]
-
 
 
 def check_finite(metrics: dict[str, float], step: int) -> None:

@@ -28,7 +28,11 @@ def agent_symmetry_errors(agent, symmetry, skill_rep, batch: dict) -> dict[str, 
         gs, gn = act(symmetry.obs_rep, g, obs), act(symmetry.obs_rep, g, nxt)
         gz, ga = act(skill_rep, g, z), act(symmetry.action_rep, g, a)
         errs["phi"] = max(errs["phi"], float((agent.phi(gs) - act(skill_rep, g, agent.phi(obs))).abs().max()))
-        errs["reward"] = max(errs["reward"], float((losses.skill_reward(agent.phi(gs), agent.phi(gn), gz) - r).abs().max()))
-        errs["log_prob"] = max(errs["log_prob"], float((tanh_gaussian_log_prob(*agent.actor(gs, gz), ga) - lp).abs().max()) / scale_lp)
+        errs["reward"] = max(
+            errs["reward"], float((losses.skill_reward(agent.phi(gs), agent.phi(gn), gz) - r).abs().max())
+        )
+        errs["log_prob"] = max(
+            errs["log_prob"], float((tanh_gaussian_log_prob(*agent.actor(gs, gz), ga) - lp).abs().max()) / scale_lp
+        )
         errs["critic"] = max(errs["critic"], float((agent.critic(gs, gz, ga) - q).abs().max()) / scale_q)
     return errs

@@ -18,11 +18,20 @@ def register(subparsers) -> None:
             "errors per element and per index group; exits 0 within tolerance, 1 otherwise."
         ),
     )
-    p.add_argument("--env", required=True, help="environment short name (e.g. ant, ant-multigoal), a Gymnasium id, or package.module:Class")
+    p.add_argument(
+        "--env",
+        required=True,
+        help="environment short name (e.g. ant, ant-multigoal), a Gymnasium id, or package.module:Class",
+    )
     p.add_argument("--samples", type=int, default=64, help="transitions to test (default 64)")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the rollouts, actions and resets (default 0)")
     p.add_argument("--tol", type=float, default=1e-6, help="largest accepted state/observation error (default 1e-6)")
-    p.add_argument("--reset-samples", type=int, default=1000, help="resets for the reset-invariance test; 0 skips it (default 1000)")
+    p.add_argument(
+        "--reset-samples",
+        type=int,
+        default=1000,
+        help="resets for the reset-invariance test; 0 skips it (default 1000)",
+    )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(handler=run)
 
@@ -43,7 +52,9 @@ def run(args) -> int:
     except ImportError as exc:
         raise UserError(f"environment {args.env!r} is registered but cannot be built: {exc}") from None
     try:
-        report = check_symmetry(env, samples=args.samples, seed=args.seed, tol=args.tol, reset_samples=args.reset_samples)
+        report = check_symmetry(
+            env, samples=args.samples, seed=args.seed, tol=args.tol, reset_samples=args.reset_samples
+        )
     finally:
         env.close()
     if args.json:

@@ -20,38 +20,67 @@ QUADRANT_CHOICES = {"all": 0, "one": 1, "1": 1, "2": 2, "3": 3, "4": 4}
 def register(sub) -> None:
     from gisd.downstream.hierarchical import TASKS
 
-    p = sub.add_parser("downstream", help="train a high-level SAC that picks a skill every K steps (METRA's downstream protocol)",
-                       description="Train a high-level policy π^h(z | s, goal) over the frozen skill policy of RUN; "
-                                   "equivariant over GISD skills, plain SAC over METRA's. Writes config.json, metrics.csv, "
-                                   "tb/ and checkpoints ckpt_<epoch>.pt (every checkpoint_every epochs, at the end, and "
-                                   "on SIGINT/SIGTERM, after which it exits with 130/143) into --out, and at the end "
-                                   "highlevel.pt, transfer.json (per-quadrant returns beside a random-skill and a "
-                                   "stand-still reference on the same episodes, with permutation tests) and "
-                                   "returns.png. --resume continues a run from its last checkpoint exactly as if "
-                                   "it had not stopped.")
+    p = sub.add_parser(
+        "downstream",
+        help="train a high-level SAC that picks a skill every K steps (METRA's downstream protocol)",
+        description="Train a high-level policy π^h(z | s, goal) over the frozen skill policy of RUN; "
+        "equivariant over GISD skills, plain SAC over METRA's. Writes config.json, metrics.csv, "
+        "tb/ and checkpoints ckpt_<epoch>.pt (every checkpoint_every epochs, at the end, and "
+        "on SIGINT/SIGTERM, after which it exits with 130/143) into --out, and at the end "
+        "highlevel.pt, transfer.json (per-quadrant returns beside a random-skill and a "
+        "stand-still reference on the same episodes, with permutation tests) and "
+        "returns.png. --resume continues a run from its last checkpoint exactly as if "
+        "it had not stopped.",
+    )
     p.add_argument("run", type=Path, metavar="RUN", help="a skill run folder made by `gisd train`")
-    p.add_argument("--task", required=True, choices=list(TASKS),
-                   help="ant-multigoal (needs ant skills), quadruped-goal (quadruped skills) or quadruped-state-goal "
-                        "(quadruped-state skills)")
+    p.add_argument(
+        "--task",
+        required=True,
+        choices=list(TASKS),
+        help="ant-multigoal (needs ant skills), quadruped-goal (quadruped skills) or quadruped-state-goal "
+        "(quadruped-state skills)",
+    )
     p.add_argument("--out", type=Path, required=True, help="folder for the downstream run")
-    p.add_argument("--resume", action="store_true",
-                   help="continue the run in --out from its last usable checkpoint (starts it if --out holds no run "
-                        "yet); options left out come from its config.json, and only --steps, --device, "
-                        "--no-progress and torch_threads may differ from it")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --out from its last usable checkpoint (starts it if --out holds no run "
+        "yet); options left out come from its config.json, and only --steps, --device, "
+        "--no-progress and torch_threads may differ from it",
+    )
     p.add_argument("--steps", type=_positive_int, help="low-level environment steps of training (default 100,000)")
     p.add_argument("--k", type=_positive_int, help="low-level steps per high-level step (default 25)")
     p.add_argument("--seed", type=_seed)
-    p.add_argument("--goal-quadrant", "--quadrants", dest="goal_quadrant", choices=list(QUADRANT_CHOICES),
-                   help="train on goals in one quadrant around the start (1: x > 0, y > 0; 'one' = 1) or everywhere "
-                        "('all', the default); transfer.json evaluates every quadrant either way")
-    p.add_argument("--high-level", dest="high_level", choices=["auto", "equivariant", "plain"],
-                   help="auto (default): equivariant over equivariant GISD skills, plain SAC otherwise")
+    p.add_argument(
+        "--goal-quadrant",
+        "--quadrants",
+        dest="goal_quadrant",
+        choices=list(QUADRANT_CHOICES),
+        help="train on goals in one quadrant around the start (1: x > 0, y > 0; 'one' = 1) or everywhere "
+        "('all', the default); transfer.json evaluates every quadrant either way",
+    )
+    p.add_argument(
+        "--high-level",
+        dest="high_level",
+        choices=["auto", "equivariant", "plain"],
+        help="auto (default): equivariant over equivariant GISD skills, plain SAC otherwise",
+    )
     p.add_argument("--device", help="auto (default), cpu, cuda, cuda:N")
-    p.add_argument("--fourier-figure", action="store_true",
-                   help="also draw fourier_skills.png, and measure the skills for 64 mirrored goal pairs "
-                        "(fourier_pairs.png, fourier_pairs.json) (GISD skills only)")
-    p.add_argument("--set", dest="overrides", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
-                   help="override any downstream config field (e.g. hidden=512,512 lr=1e-4 num_envs=4 checkpoint_every=5)")
+    p.add_argument(
+        "--fourier-figure",
+        action="store_true",
+        help="also draw fourier_skills.png, and measure the skills for 64 mirrored goal pairs "
+        "(fourier_pairs.png, fourier_pairs.json) (GISD skills only)",
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        nargs="+",
+        action="extend",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override any downstream config field (e.g. hidden=512,512 lr=1e-4 num_envs=4 checkpoint_every=5)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=run)
 
@@ -69,7 +98,9 @@ def resolve_config(args):
     else:
         base = DownstreamConfig()
     cfg = dataclasses.replace(base, run=str(args.run.resolve()), task=args.task)
-    changes = {k: getattr(args, k) for k in ("steps", "k", "seed", "device", "high_level") if getattr(args, k) is not None}
+    changes = {
+        k: getattr(args, k) for k in ("steps", "k", "seed", "device", "high_level") if getattr(args, k) is not None
+    }
     if args.goal_quadrant is not None:
         changes["goal_quadrant"] = QUADRANT_CHOICES[args.goal_quadrant]
     for item in args.overrides:
@@ -94,23 +125,40 @@ def run(args) -> int:
         if args.fourier_figure and ds.skills.space is None:
             raise UserError(f"--fourier-figure needs GISD skills; {args.run} is a {ds.skills.config.algo} run")
         if args.resume:
-            start = (f"resuming from {ds.resumed_from.name}, epoch {ds.epoch} of {ds.epochs}" if ds.resumed_from
-                     else "no checkpoint yet: starting from epoch 0" if ds.resume else "no run there yet: starting it")
+            start = (
+                f"resuming from {ds.resumed_from.name}, epoch {ds.epoch} of {ds.epochs}"
+                if ds.resumed_from
+                else "no checkpoint yet: starting from epoch 0"
+                if ds.resume
+                else "no run there yet: starting it"
+            )
             print(f"--resume: {start}", flush=True)
-        print(f"downstream folder: {args.out}  ({cfg.task} over {ds.skills.config.algo} skills of {args.run}, epoch "
-              f"{ds.skills.epoch}; {'equivariant' if ds.equivariant else 'plain'} high-level SAC, K = {cfg.k}, goals "
-              f"{'everywhere' if not cfg.goal_quadrant else f'in quadrant {cfg.goal_quadrant}'}, {cfg.steps:,} steps, "
-              f"device {ds.device})", flush=True)
+        print(
+            f"downstream folder: {args.out}  ({cfg.task} over {ds.skills.config.algo} skills of {args.run}, epoch "
+            f"{ds.skills.epoch}; {'equivariant' if ds.equivariant else 'plain'} high-level SAC, K = {cfg.k}, goals "
+            f"{'everywhere' if not cfg.goal_quadrant else f'in quadrant {cfg.goal_quadrant}'}, {cfg.steps:,} steps, "
+            f"device {ds.device})",
+            flush=True,
+        )
         last = ds.train()
         if ds.stopped_by:
-            print(f"stopped by {ds.stopped_by} at epoch {ds.epoch}, checkpoint written; continue with --resume", flush=True)
+            print(
+                f"stopped by {ds.stopped_by} at epoch {ds.epoch}, checkpoint written; continue with --resume",
+                flush=True,
+            )
             return STOP_EXIT_CODES.get(ds.stopped_by, 1)
-        print(f"done: {ds.env_steps:,} env steps, return {last.get('return', float('nan')):.1f} (last epoch), "
-              f"deterministic {last.get('eval_return', float('nan')):.1f}; metrics {args.out / 'metrics.csv'}", flush=True)
+        print(
+            f"done: {ds.env_steps:,} env steps, return {last.get('return', float('nan')):.1f} (last epoch), "
+            f"deterministic {last.get('eval_return', float('nan')):.1f}; metrics {args.out / 'metrics.csv'}",
+            flush=True,
+        )
         result = ds.transfer()
         per = ", ".join(f"{q}: {v['return']:.1f} ± {v['stderr']:.1f}" for q, v in result["quadrants"].items())
-        print(f"transfer (trained on {result['trained_on']}; mean return ± s.e. over {result['episodes']} episodes): {per}"
-              f"; {args.out / 'transfer.json'}", flush=True)
+        print(
+            f"transfer (trained on {result['trained_on']}; mean return ± s.e. over {result['episodes']} episodes): {per}"
+            f"; {args.out / 'transfer.json'}",
+            flush=True,
+        )
         print(f"references on the same episodes ({result['trained_on']}): {reference_line(result)}", flush=True)
         from gisd.downstream.figures import returns_figure
 
@@ -121,9 +169,12 @@ def run(args) -> int:
             print(f"Fourier-skill figure: {fourier_skill_figure(ds)}", flush=True)
             path, pairs = goal_pair_figure(ds)
             m, u = pairs["mirrored"], pairs["unrelated"]
-            print(f"skills for {pairs['pairs']} goal pairs (goal, g·goal), mean |z(g·goal) − ρ(g)z(goal)|: invariant "
-                  f"{_number(m['invariant'])} (unrelated pairs {_number(u['invariant'])}), equivariant "
-                  f"{_number(m['equivariant'])} (unrelated {_number(u['equivariant'])}); {path}", flush=True)
+            print(
+                f"skills for {pairs['pairs']} goal pairs (goal, g·goal), mean |z(g·goal) − ρ(g)z(goal)|: invariant "
+                f"{_number(m['invariant'])} (unrelated pairs {_number(u['invariant'])}), equivariant "
+                f"{_number(m['equivariant'])} (unrelated {_number(u['equivariant'])}); {path}",
+                flush=True,
+            )
     finally:
         ds.close()
     return 0
@@ -132,12 +183,18 @@ def run(args) -> int:
 def reference_line(result: dict) -> str:
     """The policy's return on its training goals beside its references', and the permutation tests, as one line."""
     q = result["quadrants"][result["trained_on"]]
-    parts = [f"policy {q['return']:.1f}", f"random skill {q['random_skill']['return']:.1f}",
-             f"stand still {q['stand_still']['return']:.1f}", f"p (policy vs random skill) {_number(q['p_vs_random_skill'])}"]
+    parts = [
+        f"policy {q['return']:.1f}",
+        f"random skill {q['random_skill']['return']:.1f}",
+        f"stand still {q['stand_still']['return']:.1f}",
+        f"p (policy vs random skill) {_number(q['p_vs_random_skill'])}",
+    ]
     test = result.get("orbit_test")
     if test and test["p_value"] is not None:
-        parts.append(f"orbit images {test['images']} {test['return_images']:.1f} vs quadrant {test['trained']} "
-                     f"{test['return_trained']:.1f}: p {_number(test['p_value'])}")
+        parts.append(
+            f"orbit images {test['images']} {test['return_images']:.1f} vs quadrant {test['trained']} "
+            f"{test['return_trained']:.1f}: p {_number(test['p_value'])}"
+        )
     return ", ".join(parts)
 
 

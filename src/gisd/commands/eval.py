@@ -11,18 +11,24 @@ from gisd.errors import UserError
 
 
 def register(sub) -> None:
-    p = sub.add_parser("eval", help="evaluate a run's newest checkpoint: coverage, skill and φ plots, orbit consistency",
-                       description="Roll out skills of a run's newest checkpoint (deterministic actions, z uniform on "
-                                   "the sphere) and write skills.png, phi.png and eval.json into RUN/eval/.")
+    p = sub.add_parser(
+        "eval",
+        help="evaluate a run's newest checkpoint: coverage, skill and φ plots, orbit consistency",
+        description="Roll out skills of a run's newest checkpoint (deterministic actions, z uniform on "
+        "the sphere) and write skills.png, phi.png and eval.json into RUN/eval/.",
+    )
     p.add_argument("run", type=Path, metavar="RUN", help="run folder (config.json and ckpt_<epoch>.pt)")
     p.add_argument("--skills", type=_positive_int, default=48, help="trajectories, one skill each (METRA: 48)")
     p.add_argument("--seed", type=_seed, help="evaluation seed (default: the run's, as the trainer evaluates)")
     p.add_argument("--env", help="evaluate in another environment with the same spaces (default: the run's)")
     p.add_argument("--json", action="store_true", help="print eval.json instead of a summary")
     p.add_argument("--video", action="store_true", help="also write video.gif of the (x, y) trajectories")
-    p.add_argument("--orbit", action="store_true",
-                   help="also measure skill orbit consistency, rollouts of (g·s₀, g·z) against g·(rollout of "
-                        "(s₀, z)), and the asymmetry of the skill set, its trajectories against their image under g")
+    p.add_argument(
+        "--orbit",
+        action="store_true",
+        help="also measure skill orbit consistency, rollouts of (g·s₀, g·z) against g·(rollout of "
+        "(s₀, z)), and the asymmetry of the skill set, its trajectories against their image under g",
+    )
     p.add_argument("--horizon", type=_positive_int, help="steps compared by --orbit (default: the whole episode)")
     p.add_argument("--orbit-skills", type=_positive_int, default=8, help="skills compared by --orbit")
     p.add_argument("--out", type=Path, help="output folder (default RUN/eval)")
@@ -30,15 +36,23 @@ def register(sub) -> None:
     p.set_defaults(handler=run)
 
 
-
 def run(args) -> int:
     from gisd.evaluation.evaluate import evaluate_run
 
     if args.horizon is not None and not args.orbit:
         raise UserError("--horizon is an option of --orbit")
-    result = evaluate_run(args.run, skills=args.skills, seed=args.seed, env_name=args.env, video=args.video,
-                          orbit=args.orbit, horizon=args.horizon, orbit_skills=args.orbit_skills, out_dir=args.out,
-                          device=args.device)
+    result = evaluate_run(
+        args.run,
+        skills=args.skills,
+        seed=args.seed,
+        env_name=args.env,
+        video=args.video,
+        orbit=args.orbit,
+        horizon=args.horizon,
+        orbit_skills=args.orbit_skills,
+        out_dir=args.out,
+        device=args.device,
+    )
     if args.json:
         print(json.dumps(result, indent=1))
         return 0
@@ -48,7 +62,9 @@ def run(args) -> int:
 
 def summary(r: dict) -> str:
     method = r["algo"] if r["policy"] is None else f"{r['algo']} ({r['policy']} policy)"
-    lines = [f"{r['run']}: {method} on {r['env']}, {r['checkpoint']} (epoch {r['epoch']}, {r['env_steps']:,} env steps)"]
+    lines = [
+        f"{r['run']}: {method} on {r['env']}, {r['checkpoint']} (epoch {r['epoch']}, {r['env_steps']:,} env steps)"
+    ]
     cov = f"coverage: {r['coverage']} cells"
     if r["coverage_frac"] is not None:
         x0, x1, y0, y1 = r["coverage_region"]
@@ -59,12 +75,16 @@ def summary(r: dict) -> str:
         lines.append(f"orbit: undefined ({o['reason']})")
     elif o is not None:
         xy = f", (x, y) {o['orbit_error_xy']:.2g}" if o.get("orbit_error_xy") is not None else ""
-        lines.append(f"orbit ({o['group']}, {o['skills']} skills): error {o['orbit_error']:.2g} (scaled state{xy}) at step "
-                     f"{o['summary_step']} of horizon {o['horizon']}; max {o['orbit_error_max']:.2g}; "
-                     f"chaos horizon {o['chaos_horizon']}")
+        lines.append(
+            f"orbit ({o['group']}, {o['skills']} skills): error {o['orbit_error']:.2g} (scaled state{xy}) at step "
+            f"{o['summary_step']} of horizon {o['horizon']}; max {o['orbit_error_max']:.2g}; "
+            f"chaos horizon {o['chaos_horizon']}"
+        )
     if o is not None and o.get("set_asymmetry_cells") is not None:
-        lines.append(f"skill set ({o['set_skills']} skills) against its image under every g ≠ e: cells "
-                     f"{o['set_asymmetry_cells']:.2g} (1 − IoU), trajectories {o['set_asymmetry_trajectories']:.2g} "
-                     f"(chamfer / extent)")
+        lines.append(
+            f"skill set ({o['set_skills']} skills) against its image under every g ≠ e: cells "
+            f"{o['set_asymmetry_cells']:.2g} (1 − IoU), trajectories {o['set_asymmetry_trajectories']:.2g} "
+            f"(chamfer / extent)"
+        )
     lines.append(f"files in {r['out']}: " + ", ".join(r["files"].values()))
     return "\n".join(lines)

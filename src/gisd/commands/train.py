@@ -15,33 +15,56 @@ DEFAULT_PRESET = "arena-gisd"
 
 
 def register(sub) -> None:
-    p = sub.add_parser("train", help="train skills (METRA or GISD); plain `gisd train` runs a few-minute CPU demo",
-                       description="Train a skill-discovery run. Options left out come from the preset "
-                                   f"(default {DEFAULT_PRESET}, or ENV-ALGO when --env/--algo are given).")
+    p = sub.add_parser(
+        "train",
+        help="train skills (METRA or GISD); plain `gisd train` runs a few-minute CPU demo",
+        description="Train a skill-discovery run. Options left out come from the preset "
+        f"(default {DEFAULT_PRESET}, or ENV-ALGO when --env/--algo are given).",
+    )
     from gisd.training.config import PRESETS
 
     p.add_argument("--preset", help=", ".join(PRESETS))
-    p.add_argument("--env", help="environment short name (arena, maze, ant, quadruped, …), a Gymnasium id, or package.module:Class of your own")
+    p.add_argument(
+        "--env",
+        help="environment short name (arena, maze, ant, quadruped, …), a Gymnasium id, or package.module:Class of your own",
+    )
     p.add_argument("--algo", choices=["metra", "gisd"])
     p.add_argument("--policy", choices=["equivariant", "partial", "plain"], help="GISD's SAC variant")
     p.add_argument("--irreps", help="frequency mask of GISD skills, e.g. rot1, trivial, 'trivial,flip,trivial,flip'")
     p.add_argument("--steps", type=_positive_int, help="total environment steps")
     which = p.add_mutually_exclusive_group()
     which.add_argument("--seed", type=_seed)
-    which.add_argument("--seeds", type=_seed, nargs="+", metavar="SEED",
-                       help="train these seeds of the configuration in one process, their updates batched into one "
-                            "step: OUT/seed<N> is each seed's ordinary run folder (default OUT runs/PRESET-seeds)")
+    which.add_argument(
+        "--seeds",
+        type=_seed,
+        nargs="+",
+        metavar="SEED",
+        help="train these seeds of the configuration in one process, their updates batched into one "
+        "step: OUT/seed<N> is each seed's ordinary run folder (default OUT runs/PRESET-seeds)",
+    )
     p.add_argument("--out", type=_folder, help="run folder (default runs/PRESET-seedN)")
     p.add_argument("--device", help="auto (default), cpu, cuda, cuda:N")
-    p.add_argument("--precision", choices=["fp32", "bf16"],
-                   help="update-step matmuls: fp32 (default) or bf16 autocast (GPUs, CPUs with AMX/AVX-512 BF16)")
-    p.add_argument("--resume", action="store_true",
-                   help="continue the run in --out from its last usable checkpoint (starts it if --out holds no run yet)")
-    p.add_argument("--set", dest="overrides", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
-                   help="override any config field, typed (e.g. hidden=256,256 lr=3e-4 eval_every=5)")
+    p.add_argument(
+        "--precision",
+        choices=["fp32", "bf16"],
+        help="update-step matmuls: fp32 (default) or bf16 autocast (GPUs, CPUs with AMX/AVX-512 BF16)",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --out from its last usable checkpoint (starts it if --out holds no run yet)",
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        nargs="+",
+        action="extend",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override any config field, typed (e.g. hidden=256,256 lr=3e-4 eval_every=5)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=run)
-
 
 
 def _folder(text: str) -> Path:
@@ -82,7 +105,11 @@ def resolve_config(args, saved: Path | None = None):
     from gisd.envs import is_user_env
     from gisd.training.config import Config, default_preset_for, preset
 
-    explicit = {k: getattr(args, k) for k in ("env", "algo", "policy", "irreps", "steps", "seed", "device", "precision") if getattr(args, k) is not None}
+    explicit = {
+        k: getattr(args, k)
+        for k in ("env", "algo", "policy", "irreps", "steps", "seed", "device", "precision")
+        if getattr(args, k) is not None
+    }
     if args.resume and args.out is None:
         raise UserError("--resume needs --out, the run folder to continue")
     if args.preset:
@@ -120,8 +147,10 @@ def user_env_config(env: str, algo: str):
     try:
         sym = symmetry_of(e)
         if algo == "gisd" and sym is None:
-            raise UserError(f"--env {env!r} declares no Symmetry (a `symmetry` attribute), which GISD needs; "
-                            f"declare one (README: Adding your own symmetric environment) or train --algo metra")
+            raise UserError(
+                f"--env {env!r} declares no Symmetry (a `symmetry` attribute), which GISD needs; "
+                f"declare one (README: Adding your own symmetric environment) or train --algo metra"
+            )
         obs_dim = int(e.observation_space.shape[0]) if len(e.observation_space.shape) == 1 else 1024
         return config_for_env(env, algo, obs_dim, sym.group.order if sym is not None else 1)
     finally:
@@ -137,12 +166,20 @@ def run(args) -> int:
     cfg, out = resolve_config(args)
     trainer = Trainer(cfg, out, resume=args.resume)
     if args.resume:
-        start = (f"resuming from {trainer.resumed_from.name}, epoch {trainer.epoch}" if trainer.resumed_from
-                 else "no checkpoint yet: starting from epoch 0" if trainer.resume else "no run there yet: starting it")
+        start = (
+            f"resuming from {trainer.resumed_from.name}, epoch {trainer.epoch}"
+            if trainer.resumed_from
+            else "no checkpoint yet: starting from epoch 0"
+            if trainer.resume
+            else "no run there yet: starting it"
+        )
         print(f"--resume: {start}", flush=True)
     precision = "" if cfg.precision == "fp32" else f" ({cfg.precision} updates)"
-    print(f"run folder: {out}  ({cfg.algo} on {cfg.env}, {cfg.steps:,} env steps, device {trainer.device}{precision}, "
-          f"replay buffer {trainer.buffer.nbytes / 2**20:.0f} MiB)", flush=True)
+    print(
+        f"run folder: {out}  ({cfg.algo} on {cfg.env}, {cfg.steps:,} env steps, device {trainer.device}{precision}, "
+        f"replay buffer {trainer.buffer.nbytes / 2**20:.0f} MiB)",
+        flush=True,
+    )
     try:
         last = trainer.train()
     except NonFiniteError as exc:
@@ -155,11 +192,17 @@ def run(args) -> int:
     finally:
         trainer.close()
     if trainer.stopped_by:
-        print(f"stopped by {trainer.stopped_by} at epoch {trainer.epoch}, checkpoint written; continue with --resume", flush=True)
+        print(
+            f"stopped by {trainer.stopped_by} at epoch {trainer.epoch}, checkpoint written; continue with --resume",
+            flush=True,
+        )
         return STOP_EXIT_CODES.get(trainer.stopped_by, 1)
     cov = last.get("coverage")
-    print(f"done: {trainer.env_steps:,} env steps, coverage {cov if cov is not None else 'n/a'} cells; "
-          f"skill plot {out / 'skills.png'}, metrics {out / 'metrics.csv'}", flush=True)
+    print(
+        f"done: {trainer.env_steps:,} env steps, coverage {cov if cov is not None else 'n/a'} cells; "
+        f"skill plot {out / 'skills.png'}, metrics {out / 'metrics.csv'}",
+        flush=True,
+    )
     return 0
 
 
@@ -169,24 +212,39 @@ def run_seeds(args) -> int:
     from gisd.training.trainer import STOP_EXIT_CODES
 
     check_seed_set(args.seeds)
-    if args.resume and args.out is not None and not (args.out / "seeds.json").exists() and (args.out / "config.json").exists():
-        raise UserError(f"--resume --seeds: {args.out} is a single run, not a folder of seeds; resume it without --seeds")
+    if (
+        args.resume
+        and args.out is not None
+        and not (args.out / "seeds.json").exists()
+        and (args.out / "config.json").exists()
+    ):
+        raise UserError(
+            f"--resume --seeds: {args.out} is a single run, not a folder of seeds; resume it without --seeds"
+        )
     cfg, root = resolve_config(args, saved=None if args.out is None else args.out / f"seed{args.seeds[0]}")
     batch = SeedBatch(cfg, args.seeds, root, resume=args.resume)
     first = batch.runs[0]
-    print(f"seed-batched runs: {', '.join(str(r.out) for r in batch.runs)}  ({cfg.algo} on {cfg.env}, {cfg.steps:,} env "
-          f"steps each, device {first.device}, replay buffers {len(batch.runs) * first.buffer.nbytes / 2**20:.0f} MiB)",
-          flush=True)
+    print(
+        f"seed-batched runs: {', '.join(str(r.out) for r in batch.runs)}  ({cfg.algo} on {cfg.env}, {cfg.steps:,} env "
+        f"steps each, device {first.device}, replay buffers {len(batch.runs) * first.buffer.nbytes / 2**20:.0f} MiB)",
+        flush=True,
+    )
     try:
         last = batch.train()
     finally:
         batch.close()
     if batch.stopped_by:
-        print(f"stopped by {batch.stopped_by} at epoch {first.epoch}, checkpoints written; continue with --resume", flush=True)
+        print(
+            f"stopped by {batch.stopped_by} at epoch {first.epoch}, checkpoints written; continue with --resume",
+            flush=True,
+        )
         return STOP_EXIT_CODES.get(batch.stopped_by, 1)
     for r in batch.runs:
         if r.cfg.seed not in batch.failed:
             cov = last[r.cfg.seed].get("coverage")
-            print(f"done: seed {r.cfg.seed}, {r.env_steps:,} env steps, coverage {cov if cov is not None else 'n/a'} cells; "
-                  f"{r.out}", flush=True)
+            print(
+                f"done: seed {r.cfg.seed}, {r.env_steps:,} env steps, coverage {cov if cov is not None else 'n/a'} cells; "
+                f"{r.out}",
+                flush=True,
+            )
     return 1 if batch.failed else 0

@@ -39,7 +39,9 @@ def mirrored_goal_skills(run: Downstream, steps: int = 4, seed: int = 0) -> dict
     """
     space, symmetry = run.skills.space, run.envs.symmetry
     if space is None:
-        raise UserError(f"the Fourier-skill figure needs GISD skills; {run.skills.path} is a {run.skills.config.algo} run")
+        raise UserError(
+            f"the Fourier-skill figure needs GISD skills; {run.skills.path} is a {run.skills.config.algo} run"
+        )
     if symmetry is None or symmetry.xy_rep is None:
         raise UserError(f"task {run.task.name} declares no action of its group on goal positions")
     g = symmetry.group.generators[0]
@@ -55,7 +57,14 @@ def mirrored_goal_skills(run: Downstream, steps: int = 4, seed: int = 0) -> dict
     finally:
         envs.close()
     z, z_g = ep.skills[0], ep.skills[1]
-    return {"z": z, "z_g": z_g, "predicted": space.representation.apply(g, z), "g": g, "goals": goals, "goals_g": goals_g}
+    return {
+        "z": z,
+        "z_g": z_g,
+        "predicted": space.representation.apply(g, z),
+        "g": g,
+        "goals": goals,
+        "goals_g": goals_g,
+    }
 
 
 def plot_fourier_skills(data: dict, space, path: Path, title: str) -> None:
@@ -65,8 +74,11 @@ def plot_fourier_skills(data: dict, space, path: Path, title: str) -> None:
     z, z_g, pred = data["z"], data["z_g"], data["predicted"]
     steps, D = z.shape
     invariant = space.invariant_mask()
-    labels = [r.name if r.dim == 1 else f"{r.name}.{'xy'[i] if r.dim == 2 else i}" for r, sl in space.blocks
-              for i in range(sl.stop - sl.start)]
+    labels = [
+        r.name if r.dim == 1 else f"{r.name}.{'xy'[i] if r.dim == 2 else i}"
+        for r, sl in space.blocks
+        for i in range(sl.stop - sl.start)
+    ]
     colours = [INVARIANT_COLOUR if inv else EQUIVARIANT_COLOUR for inv in invariant]
     fig, axes = plt.subplots(1, steps, figsize=(1.5 + max(2.6, 0.9 * D) * steps, 3.2), sharey=True, squeeze=False)
     x, w = np.arange(D), 0.38
@@ -82,13 +94,22 @@ def plot_fourier_skills(data: dict, space, path: Path, title: str) -> None:
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    handles = [Patch(facecolor="w", edgecolor="k", label="goal"), Patch(facecolor="w", edgecolor="k", hatch="//", label="g·goal"),
-               Line2D([], [], color="k", marker="x", ls="", label="ρ(g)·z(goal)")]
+    handles = [
+        Patch(facecolor="w", edgecolor="k", label="goal"),
+        Patch(facecolor="w", edgecolor="k", hatch="//", label="g·goal"),
+        Line2D([], [], color="k", marker="x", ls="", label="ρ(g)·z(goal)"),
+    ]
     if invariant.any():
         handles.append(Patch(color=INVARIANT_COLOUR, label="invariant (trivial)"))
     handles.append(Patch(color=EQUIVARIANT_COLOUR, label="equivariant"))
-    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False,
-               bbox_to_anchor=(0.5, -0.16 if D > 2 else -0.08))
+    fig.legend(
+        handles=handles,
+        loc="lower center",
+        ncol=len(handles),
+        fontsize=8,
+        frameon=False,
+        bbox_to_anchor=(0.5, -0.16 if D > 2 else -0.08),
+    )
     fig.suptitle(title, fontsize=9, y=1.02 + 0.03 * title.count("\n"))
     save_figure(fig, path)
 
@@ -99,8 +120,10 @@ def figure_title(run: Downstream, g) -> str:
     move = "mirror" if g.flip else f"{360 * g.rotation // space.group.n}° turn"
     head = f"{run.task.name}: skills $\\pi^h$ picks toward a goal and toward its image under the {move} g ({group} skills {spec})"
     if not space.invariant_mask().any():
-        return (f"{head}\n{group} {spec} skills have no invariant (trivial) component: shown are the {spec} components toward "
-                f"the goal and toward g·goal, which equivariance relates by the {move} (×: ρ(g)·z(goal))")
+        return (
+            f"{head}\n{group} {spec} skills have no invariant (trivial) component: shown are the {spec} components toward "
+            f"the goal and toward g·goal, which equivariance relates by the {move} (×: ρ(g)·z(goal))"
+        )
     return f"{head}\ninvariant components should match, equivariant ones move with g (×: ρ(g)·z(goal))"
 
 
@@ -154,18 +177,32 @@ def goal_pair_skills(choose, task, space, pairs: int = 64, seed: int = 0) -> dic
     finally:
         env.close()
     goals_g = symmetry.xy_rep.apply(g, goals)
-    z, z_g, z_other = (np.asarray(choose(task.with_goal(start, x))[1], np.float64) for x in (goals, goals_g, goals_other))
+    z, z_g, z_other = (
+        np.asarray(choose(task.with_goal(start, x))[1], np.float64) for x in (goals, goals_g, goals_other)
+    )
     predicted = space.representation.apply(g, z)
     invariant = space.invariant_mask()
 
     def errors(b):
         err = np.abs(b - predicted)
-        return {kind: float(err[:, mask].mean()) if mask.any() else None
-                for kind, mask in (("invariant", invariant), ("equivariant", ~invariant))}
+        return {
+            kind: float(err[:, mask].mean()) if mask.any() else None
+            for kind, mask in (("invariant", invariant), ("equivariant", ~invariant))
+        }
 
-    return {"z": z, "z_g": z_g, "z_other": z_other, "predicted": predicted, "goals": goals, "goals_g": goals_g,
-            "goals_other": goals_other, "invariant": invariant, "g": g, "mirrored": errors(z_g),
-            "unrelated": errors(z_other)}
+    return {
+        "z": z,
+        "z_g": z_g,
+        "z_other": z_other,
+        "predicted": predicted,
+        "goals": goals,
+        "goals_g": goals_g,
+        "goals_other": goals_other,
+        "invariant": invariant,
+        "g": g,
+        "mirrored": errors(z_g),
+        "unrelated": errors(z_other),
+    }
 
 
 def plot_goal_pair_skills(data: dict, space, path: Path, title: str) -> None:
@@ -188,18 +225,35 @@ def plot_goal_pair_skills(data: dict, space, path: Path, title: str) -> None:
         for n, i in enumerate(mine):
             sign = diagonal[i] if abs(abs(diagonal[i]) - 1) < 1e-12 else None
             x = z[:, i] if sign is not None else data["predicted"][:, i]  # unrelated pairs share the first goal
-            ax.scatter(x, z_other[:, i], s=9, color="0.7", marker=markers[n % len(markers)], lw=0,
-                       label="unrelated goals" if n == 0 else None)
+            ax.scatter(
+                x,
+                z_other[:, i],
+                s=9,
+                color="0.7",
+                marker=markers[n % len(markers)],
+                lw=0,
+                label="unrelated goals" if n == 0 else None,
+            )
             colour = INVARIANT_COLOUR if kind == "invariant" else EQUIVARIANT_COLOUR
-            ax.scatter(x, z_g[:, i], s=16, color=colour, marker=markers[n % len(markers)], edgecolor="k", lw=0.3,
-                       label=f"z{i} ({names[i]})" + ("" if sign is not None else ", x: ρ(g)·z"))
+            ax.scatter(
+                x,
+                z_g[:, i],
+                s=16,
+                color=colour,
+                marker=markers[n % len(markers)],
+                edgecolor="k",
+                lw=0.3,
+                label=f"z{i} ({names[i]})" + ("" if sign is not None else ", x: ρ(g)·z"),
+            )
         line = np.array([-1.05, 1.05])
         slopes = sorted({float(diagonal[i]) for i in mine if abs(abs(diagonal[i]) - 1) < 1e-12} or {1.0})
         for slope in slopes:
             ax.plot(line, slope * line, "k--", lw=0.8)
         err, ref = data["mirrored"][kind], data["unrelated"][kind]
-        ax.set_title(f"{kind} coordinates: mean |z(g·goal) − ρ(g)z(goal)| = {err:.2g}\n(unrelated goal pairs: {ref:.2g})",
-                     fontsize=8)
+        ax.set_title(
+            f"{kind} coordinates: mean |z(g·goal) − ρ(g)z(goal)| = {err:.2g}\n(unrelated goal pairs: {ref:.2g})",
+            fontsize=8,
+        )
         ax.set_xlabel("z(goal)")
         ax.set_ylabel("z(g·goal)")
         ax.set_xlim(-1.05, 1.05)
@@ -212,7 +266,12 @@ def plot_goal_pair_skills(data: dict, space, path: Path, title: str) -> None:
 
 def goal_pair_summary(data: dict) -> dict:
     """The measurement's numbers, for a JSON file: the mean errors and what they were measured on."""
-    return {"pairs": int(len(data["z"])), "g": str(data["g"]), "mirrored": data["mirrored"], "unrelated": data["unrelated"]}
+    return {
+        "pairs": int(len(data["z"])),
+        "g": str(data["g"]),
+        "mirrored": data["mirrored"],
+        "unrelated": data["unrelated"],
+    }
 
 
 def goal_pair_figure(run: Downstream, pairs: int = 64, seed: int = 0) -> tuple[Path, dict]:
@@ -220,22 +279,29 @@ def goal_pair_figure(run: Downstream, pairs: int = 64, seed: int = 0) -> tuple[P
     its folder; returns the figure's path and the summary."""
     space = run.skills.space
     if space is None:
-        raise UserError(f"the Fourier-skill figure needs GISD skills; {run.skills.path} is a {run.skills.config.algo} run")
+        raise UserError(
+            f"the Fourier-skill figure needs GISD skills; {run.skills.path} is a {run.skills.config.algo} run"
+        )
     if run.envs.symmetry is None or run.envs.symmetry.xy_rep is None:
         raise UserError(f"task {run.task.name} declares no action of its group on goal positions")
     data = goal_pair_skills(lambda o: run.agent.act(o, deterministic=True), run.task, space, pairs=pairs, seed=seed)
     summary = goal_pair_summary(data)
     path = run.out / "fourier_pairs.png"
     move = "mirror" if data["g"].flip else f"{360 * data['g'].rotation // space.group.n}° turn"
-    title = (f"{run.task.name}: the first skill $\\pi^h$ picks for {summary['pairs']} goal pairs (goal, g·goal) from one "
-             f"{space.group.name}-invariant start, g the {move} ({space.spec()} skills)")
+    title = (
+        f"{run.task.name}: the first skill $\\pi^h$ picks for {summary['pairs']} goal pairs (goal, g·goal) from one "
+        f"{space.group.name}-invariant start, g the {move} ({space.spec()} skills)"
+    )
     plot_goal_pair_skills(data, space, path, title)
     ckpt.atomic_write_text(run.out / "fourier_pairs.json", json.dumps(summary, indent=2) + "\n")
     return path, summary
 
 
 # ---------------------------------------------------------------------------------------- returns and references
-REFERENCE_STYLE = {"random_skill": ("tab:green", "random skill every K steps"), "stand_still": ("tab:red", "standing still")}
+REFERENCE_STYLE = {
+    "random_skill": ("tab:green", "random skill every K steps"),
+    "stand_still": ("tab:red", "standing still"),
+}
 
 
 def plot_downstream_returns(rows: list[dict], transfer: dict, path: Path, title: str) -> None:
@@ -247,8 +313,13 @@ def plot_downstream_returns(rows: list[dict], transfer: dict, path: Path, title:
     fig, (curve, bars) = plt.subplots(1, 2, figsize=(10, 3.8), gridspec_kw={"width_ratios": [1.3, 1]})
     steps = [float(r["env_steps"]) for r in rows if r.get("eval_return") not in (None, "")]
     evals = [float(r["eval_return"]) for r in rows if r.get("eval_return") not in (None, "")]
-    curve.plot([float(r["env_steps"]) for r in rows], [float(r["return"]) for r in rows], color="0.6", lw=0.8,
-               label="training episodes")
+    curve.plot(
+        [float(r["env_steps"]) for r in rows],
+        [float(r["return"]) for r in rows],
+        color="0.6",
+        lw=0.8,
+        label="training episodes",
+    )
     curve.plot(steps, evals, "o-", color="k", ms=3, label="deterministic $\\pi^h$")
     trained = transfer["quadrants"][transfer["trained_on"]]
     for name, (colour, label) in REFERENCE_STYLE.items():
@@ -265,26 +336,51 @@ def plot_downstream_returns(rows: list[dict], transfer: dict, path: Path, title:
     x = np.arange(len(labels))
     for i, q in enumerate(labels):
         v = transfer["quadrants"][q]
-        bars.bar(i, v["return"], 0.6, yerr=v["stderr"], color="0.8" if q != transfer["trained_on"] else "0.5",
-                 edgecolor="k", lw=0.5, hatch="//" if q in orbit and q != transfer["trained_on"] else None, capsize=3)
+        bars.bar(
+            i,
+            v["return"],
+            0.6,
+            yerr=v["stderr"],
+            color="0.8" if q != transfer["trained_on"] else "0.5",
+            edgecolor="k",
+            lw=0.5,
+            hatch="//" if q in orbit and q != transfer["trained_on"] else None,
+            capsize=3,
+        )
         for name, (colour, _) in REFERENCE_STYLE.items():
             bars.plot([i - 0.3, i + 0.3], [v[name]["return"]] * 2, color=colour, lw=2)
         p = v.get("p_vs_trained")
         if p is not None:
-            bars.annotate(f"p={p:.2g}", (i, v["return"] + v["stderr"]), textcoords="offset points", xytext=(0, 3),
-                          ha="center", fontsize=7)
+            bars.annotate(
+                f"p={p:.2g}",
+                (i, v["return"] + v["stderr"]),
+                textcoords="offset points",
+                xytext=(0, 3),
+                ha="center",
+                fontsize=7,
+            )
     bars.set_xticks(x, [f"quadrant {q}" if q != "all" else "all goals" for q in labels], fontsize=7)
     bars.set_ylabel("return")
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    bars.legend(handles=[Patch(facecolor="0.8", edgecolor="k", lw=0.5, label="$\\pi^h$ (± s.e.)"),
-                         *(Line2D([], [], color=c, lw=2, label=label) for c, label in REFERENCE_STYLE.values())],
-                fontsize=7, frameon=False, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3)
+    bars.legend(
+        handles=[
+            Patch(facecolor="0.8", edgecolor="k", lw=0.5, label="$\\pi^h$ (± s.e.)"),
+            *(Line2D([], [], color=c, lw=2, label=label) for c, label in REFERENCE_STYLE.values()),
+        ],
+        fontsize=7,
+        frameon=False,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.1),
+        ncol=3,
+    )
     test = transfer.get("orbit_test")
     note = ""
     if test and test.get("p_value") is not None:
-        note = f"\norbit images {test['images']} against quadrant {test['trained']}: permutation p = {test['p_value']:.2g}"
+        note = (
+            f"\norbit images {test['images']} against quadrant {test['trained']}: permutation p = {test['p_value']:.2g}"
+        )
     bars.set_title(f"final returns, trained on {transfer['trained_on']} (hatched: its orbit){note}", fontsize=8)
     fig.suptitle(title, fontsize=9, y=1.02 + 0.03 * title.count("\n"))
     save_figure(fig, path)
@@ -293,7 +389,9 @@ def plot_downstream_returns(rows: list[dict], transfer: dict, path: Path, title:
 def returns_figure(run: Downstream, transfer: dict) -> Path:
     """returns.png in a downstream run's folder, from its metrics.csv and the final evaluation `transfer`."""
     path = run.out / "returns.png"
-    title = (f"{run.task.name} over {run.skills.config.algo} skills: {'equivariant' if run.equivariant else 'plain'} "
-             f"high-level SAC, K = {run.cfg.k}")
+    title = (
+        f"{run.task.name} over {run.skills.config.algo} skills: {'equivariant' if run.equivariant else 'plain'} "
+        f"high-level SAC, K = {run.cfg.k}"
+    )
     plot_downstream_returns(run.metrics.read(), transfer, path, title)
     return path

@@ -326,8 +326,15 @@ def load_skill_run(run_dir, device: torch.device) -> SkillRun:
     loaded = load_run_state(run_dir, str(device))
     symmetry = spaces_of(loaded.cfg.env)[2]
     loaded.agent.requires_grad_(False)
-    return SkillRun(Path(run_dir), loaded.cfg, loaded.agent, symmetry, skill_space(loaded.cfg, symmetry), loaded.epoch,
-                    loaded.env_steps)
+    return SkillRun(
+        Path(run_dir),
+        loaded.cfg,
+        loaded.agent,
+        symmetry,
+        skill_space(loaded.cfg, symmetry),
+        loaded.epoch,
+        loaded.env_steps,
+    )
 
 
 # ---------------------------------------------------------------------------------------- the high level
@@ -354,7 +361,9 @@ class TaskTrunk(nn.Module):
         if equivariant:
             self.encoder = FlipEquivariantCNN(in_channels=channels, image_size=size)
             if self.encoder.group != symmetry.group or symmetry.xy_rep is None:
-                raise UserError(f"the pixel high-level policy is flip-equivariant; the task's group is {symmetry.group.name}")
+                raise UserError(
+                    f"the pixel high-level policy is flip-equivariant; the task's group is {symmetry.group.name}"
+                )
             self.out_rep = direct_sum([self.encoder.out_rep, symmetry.xy_rep])
         else:
             self.encoder = PixelEncoder(in_channels=channels, image_size=size)
@@ -395,8 +404,9 @@ class HighLevelCritic(nn.Module):
         return self.head.td_loss(self.inputs(obs, a), target)
 
 
-def build_high_level(obs_space: gym.Space, symmetry: Symmetry | None, skill_dim: int, skill_rep: Representation | None,
-                     hidden) -> tuple[HighLevelActor, HighLevelCritic]:
+def build_high_level(
+    obs_space: gym.Space, symmetry: Symmetry | None, skill_dim: int, skill_rep: Representation | None, hidden
+) -> tuple[HighLevelActor, HighLevelCritic]:
     """Actor and twin critics (one network of 2 members, `twin_critic`): Equivariant SAC when `skill_rep` is
     given (the skills' ρ_Z), plain SAC otherwise."""
     equivariant = skill_rep is not None
@@ -418,7 +428,9 @@ def build_high_level(obs_space: gym.Space, symmetry: Symmetry | None, skill_dim:
             return HighLevelCritic(t, InvariantCritic(direct_sum([t.out_rep, skill_rep]), hidden))
 
         return actor, twin_critic(critic)
-    except ValueError as exc:  # a width that is not a multiple of |G|, a skill representation that is not a signed permutation
+    except (
+        ValueError
+    ) as exc:  # a width that is not a multiple of |G|, a skill representation that is not a signed permutation
         raise UserError(f"cannot build the high-level networks: {exc}") from None
 
 
@@ -446,10 +458,22 @@ class HighLevelSAC(SoftActorCritic):
     """SAC (`gisd.agents.sac`) on semi-MDP transitions (s, a, R, s'): twin critics, then the actor, then α,
     then the targets; γ per high-level step, and episodes end by time limit only."""
 
-    def __init__(self, actor: HighLevelActor, critic: HighLevelCritic, *, skill_dim: int,
-                 lr: float, discount: float, tau: float, alpha_init: float, target_entropy: float, device: torch.device):
-        super().__init__(actor, critic, discount=discount, tau=tau, alpha_init=alpha_init,
-                         target_entropy=target_entropy)
+    def __init__(
+        self,
+        actor: HighLevelActor,
+        critic: HighLevelCritic,
+        *,
+        skill_dim: int,
+        lr: float,
+        discount: float,
+        tau: float,
+        alpha_init: float,
+        target_entropy: float,
+        device: torch.device,
+    ):
+        super().__init__(
+            actor, critic, discount=discount, tau=tau, alpha_init=alpha_init, target_entropy=target_entropy
+        )
         self.skill_dim = skill_dim
         self.to(device)
         self.device = device
@@ -489,8 +513,9 @@ class SemiMDPEpisodes:
         return self.rewards.sum(axis=1)
 
 
-def rollout(envs: TaskEnvs, skills: SkillRun, choose, k: int, obs,
-            high_level_steps: int | None = None) -> SemiMDPEpisodes:
+def rollout(
+    envs: TaskEnvs, skills: SkillRun, choose, k: int, obs, high_level_steps: int | None = None
+) -> SemiMDPEpisodes:
     """Run the episodes that `obs` (just reset) starts: every K steps `choose(obs) -> (a, z)` picks the skills.
 
     The last high-level step is shorter when K does not divide the horizon T; `high_level_steps` stops
@@ -500,8 +525,14 @@ def rollout(envs: TaskEnvs, skills: SkillRun, choose, k: int, obs,
     H = math.ceil(envs.horizon / k) if high_level_steps is None else min(high_level_steps, math.ceil(envs.horizon / k))
     T = min(envs.horizon, H * k)
     D = skills.skill_dim
-    out = SemiMDPEpisodes(obs=[obs], actions=np.zeros((n, H, D), np.float32), skills=np.zeros((n, H, D), np.float32),
-                          rewards=np.zeros((n, H)), skill_trace=np.zeros((n, T, D), np.float32), xy=np.zeros((n, T + 1, 2)))
+    out = SemiMDPEpisodes(
+        obs=[obs],
+        actions=np.zeros((n, H, D), np.float32),
+        skills=np.zeros((n, H, D), np.float32),
+        rewards=np.zeros((n, H)),
+        skill_trace=np.zeros((n, T, D), np.float32),
+        xy=np.zeros((n, T + 1, 2)),
+    )
     out.xy[:, 0] = [e.unwrapped.xy for e in envs.envs]
     for h in range(H):
         a, z = choose(obs)
@@ -553,8 +584,12 @@ class TransitionBuffer:
                 return to_tensor(store[None][idx], device)
             return {k: to_tensor(v[idx], device) for k, v in store.items()}
 
-        return {"obs": pick(self.obs), "next_obs": pick(self.next_obs), "action": to_tensor(self.action[idx], device),
-                "reward": to_tensor(self.reward[idx], device)}
+        return {
+            "obs": pick(self.obs),
+            "next_obs": pick(self.next_obs),
+            "action": to_tensor(self.action[idx], device),
+            "reward": to_tensor(self.reward[idx], device),
+        }
 
     def _stores(self) -> dict[str, np.ndarray]:
         """Every array, by a flat name ("obs", or "obs/pixels" for dict observations)."""
@@ -566,8 +601,12 @@ class TransitionBuffer:
     def state_dict(self) -> dict:
         """The filled slots as tensors viewing the buffer's own memory, the ring position and the capacity."""
         n = self.size
-        return {"arrays": {name: torch.from_numpy(v[:n]) for name, v in self._stores().items()},
-                "size": n, "pos": self.pos, "capacity": self.capacity}
+        return {
+            "arrays": {name: torch.from_numpy(v[:n]) for name, v in self._stores().items()},
+            "size": n,
+            "pos": self.pos,
+            "capacity": self.capacity,
+        }
 
     def load_state_dict(self, state: dict) -> None:
         """Restore a saved buffer. At the saved capacity the slots come back as they were (batches then sample
@@ -575,22 +614,26 @@ class TransitionBuffer:
         newest transitions come back in the order they were added, as a buffer of this capacity holds them."""
         n, pos, capacity = int(state["size"]), int(state["pos"]), int(state["capacity"])
         if not (0 <= n <= capacity and 0 <= pos < max(capacity, 1)):
-            raise UserError(f"the saved transition buffer is inconsistent (size {n}, position {pos}, capacity {capacity})")
+            raise UserError(
+                f"the saved transition buffer is inconsistent (size {n}, position {pos}, capacity {capacity})"
+            )
         ours, saved = self._stores(), state["arrays"]
         if set(saved) != set(ours):
             raise UserError(f"the saved transition buffer holds {sorted(saved)}, this run's {sorted(ours)}")
         for name, v in ours.items():
             if tuple(saved[name].shape) != (n, *v.shape[1:]):
-                raise UserError(f"the saved transition buffer's {name} have shape {tuple(saved[name].shape)}, "
-                                f"this run's hold {(n, *v.shape[1:])}")
+                raise UserError(
+                    f"the saved transition buffer's {name} have shape {tuple(saved[name].shape)}, "
+                    f"this run's hold {(n, *v.shape[1:])}"
+                )
         if capacity == self.capacity:
             order, self.size, self.pos = np.arange(n), n, pos
         else:
             order = np.arange(n) if n < capacity else np.roll(np.arange(n), -pos)  # oldest first
-            order = order[max(0, n - self.capacity):]
+            order = order[max(0, n - self.capacity) :]
             self.size, self.pos = len(order), len(order) % self.capacity
         for name, v in ours.items():
-            v[:len(order)] = saved[name].numpy()[order]
+            v[: len(order)] = saved[name].numpy()[order]
 
 
 # ---------------------------------------------------------------------------------------- configuration
@@ -653,8 +696,20 @@ class DownstreamConfig:
             raise UserError(f"unknown high_level {self.high_level!r}; valid: auto, equivariant, plain")
         if self.goal_quadrant not in (0, 1, 2, 3, 4):
             raise UserError(f"goal_quadrant must be 0 (everywhere) or 1-4, got {self.goal_quadrant}")
-        for name in ("steps", "k", "num_envs", "grad_steps", "buffer_size", "batch_size", "eval_every", "eval_episodes",
-                     "transfer_episodes", "torch_threads", "checkpoint_every", "keep_checkpoints"):
+        for name in (
+            "steps",
+            "k",
+            "num_envs",
+            "grad_steps",
+            "buffer_size",
+            "batch_size",
+            "eval_every",
+            "eval_episodes",
+            "transfer_episodes",
+            "torch_threads",
+            "checkpoint_every",
+            "keep_checkpoints",
+        ):
             if getattr(self, name) < 1:
                 raise UserError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.learning_starts < 0:
@@ -727,8 +782,16 @@ class StandStill:
         return np.zeros((len(z), self.action_dim), np.float32)
 
 
-def evaluate(policy: HighLevelSAC, skills: SkillRun, envs: TaskEnvs, *, k: int, episodes: int, seed: int,
-             reference: str | None = None) -> np.ndarray:
+def evaluate(
+    policy: HighLevelSAC,
+    skills: SkillRun,
+    envs: TaskEnvs,
+    *,
+    k: int,
+    episodes: int,
+    seed: int,
+    reference: str | None = None,
+) -> np.ndarray:
     """Returns of `episodes` episodes on the envs' current goals: of the deterministic high-level policy, or of
     one of the REFERENCES in its place. The episodes (start states and goals) are fixed by `seed`, so the
     policy and its references are evaluated on the same ones."""
@@ -742,7 +805,11 @@ def evaluate(policy: HighLevelSAC, skills: SkillRun, envs: TaskEnvs, *, k: int, 
         if reference is None:
             return policy.act(obs, deterministic=True)
         # a standard normal a makes a / ‖a‖ uniform on the unit sphere; stand-still's a = 0 gives z = 0
-        a = rng.standard_normal((n, D)).astype(np.float32) if reference == "random_skill" else np.zeros((n, D), np.float32)
+        a = (
+            rng.standard_normal((n, D)).astype(np.float32)
+            if reference == "random_skill"
+            else np.zeros((n, D), np.float32)
+        )
         return a, unit_skill(torch.from_numpy(a)).numpy()
 
     returns = []
@@ -780,12 +847,26 @@ def orbit_test(returns: dict[str, np.ndarray], trained_quadrant: int, orbit: lis
     trained = returns[quadrant_label(trained_quadrant)]
     images = [q for q in orbit if q != trained_quadrant]
     pooled = np.concatenate([returns[quadrant_label(q)] for q in images]) if images else np.zeros(0)
-    return {"trained": trained_quadrant, "images": images, "return_trained": float(trained.mean()),
-            "return_images": float(pooled.mean()) if images else None, "p_value": returns_p_value(pooled, trained)}
+    return {
+        "trained": trained_quadrant,
+        "images": images,
+        "return_trained": float(trained.mean()),
+        "return_images": float(pooled.mean()) if images else None,
+        "p_value": returns_p_value(pooled, trained),
+    }
 
 
-def evaluate_transfer(policy: HighLevelSAC, skills: SkillRun, envs: TaskEnvs, *, k: int, episodes: int = 64, seed: int = 0,
-                      trained_quadrant: int = 0, equivariant: bool = False) -> dict:
+def evaluate_transfer(
+    policy: HighLevelSAC,
+    skills: SkillRun,
+    envs: TaskEnvs,
+    *,
+    k: int,
+    episodes: int = 64,
+    seed: int = 0,
+    trained_quadrant: int = 0,
+    equivariant: bool = False,
+) -> dict:
     """Per-quadrant returns of the deterministic high-level policy, and on unrestricted goals, each beside the
     REFERENCES' returns on the same episodes and the permutation p-value of the policy against random skills.
 
@@ -797,33 +878,60 @@ def evaluate_transfer(policy: HighLevelSAC, skills: SkillRun, envs: TaskEnvs, *,
     plain generalisation.
     """
     saved = envs.quadrant
-    out = {"method": skills.config.algo, "high_level": "equivariant" if equivariant else "plain", "k": k,
-           "trained_on": quadrant_label(trained_quadrant), "episodes": episodes, "references": list(REFERENCES),
-           "quadrants": {}}
+    out = {
+        "method": skills.config.algo,
+        "high_level": "equivariant" if equivariant else "plain",
+        "k": k,
+        "trained_on": quadrant_label(trained_quadrant),
+        "episodes": episodes,
+        "references": list(REFERENCES),
+        "quadrants": {},
+    }
     returns = {}
     try:
         for q in (0, 1, 2, 3, 4):
             envs.quadrant = q or None
             label = quadrant_label(q)
             r = returns[label] = evaluate(policy, skills, envs, k=k, episodes=episodes, seed=seed)
-            refs = {name: evaluate(policy, skills, envs, k=k, episodes=episodes, seed=seed, reference=name)
-                    for name in REFERENCES}
-            out["quadrants"][label] = {**return_summary(r), **{name: return_summary(v) for name, v in refs.items()},
-                                       "p_vs_random_skill": returns_p_value(r, refs["random_skill"])}
+            refs = {
+                name: evaluate(policy, skills, envs, k=k, episodes=episodes, seed=seed, reference=name)
+                for name in REFERENCES
+            }
+            out["quadrants"][label] = {
+                **return_summary(r),
+                **{name: return_summary(v) for name, v in refs.items()},
+                "p_vs_random_skill": returns_p_value(r, refs["random_skill"]),
+            }
     finally:
         envs.quadrant = saved
     if trained_quadrant:
         orbit = out["orbit_of_trained_quadrant"] = quadrant_orbit(envs.symmetry, trained_quadrant)
         for q in (1, 2, 3, 4):
             if q != trained_quadrant:
-                out["quadrants"][str(q)]["p_vs_trained"] = returns_p_value(returns[str(q)], returns[str(trained_quadrant)])
+                out["quadrants"][str(q)]["p_vs_trained"] = returns_p_value(
+                    returns[str(q)], returns[str(trained_quadrant)]
+                )
         out["orbit_test"] = orbit_test(returns, trained_quadrant, orbit)
     return out
 
 
 # ---------------------------------------------------------------------------------------- the run
-METRIC_FIELDS = ["epoch", "env_steps", "episodes", "return", "return_std", "eval_return", "sps", "wall_time",
-                 "loss/critic", "loss/actor", "loss/alpha", "alpha", "q", "entropy"]
+METRIC_FIELDS = [
+    "epoch",
+    "env_steps",
+    "episodes",
+    "return",
+    "return_std",
+    "eval_return",
+    "sps",
+    "wall_time",
+    "loss/critic",
+    "loss/actor",
+    "loss/alpha",
+    "alpha",
+    "q",
+    "entropy",
+]
 
 
 class DownstreamMetricsLog(MetricsLog):
@@ -845,7 +953,9 @@ def uses_equivariant_high_level(cfg: DownstreamConfig, skills: SkillRun) -> bool
         return False
     if cfg.high_level == "equivariant" or skills.equivariant:
         if skills.space is None:
-            raise UserError(f"an equivariant high-level policy needs GISD skills; {skills.path} is a {skills.config.algo} run")
+            raise UserError(
+                f"an equivariant high-level policy needs GISD skills; {skills.path} is a {skills.config.algo} run"
+            )
         return True
     return False
 
@@ -860,8 +970,9 @@ class Downstream:
     :ivar stopped_by: the signal that stopped `train` early ("SIGINT", "SIGTERM"), else None.
     """
 
-    def __init__(self, cfg: DownstreamConfig, out: Path | None = None, *, skills: SkillRun | None = None,
-                 resume: bool = False):
+    def __init__(
+        self, cfg: DownstreamConfig, out: Path | None = None, *, skills: SkillRun | None = None, resume: bool = False
+    ):
         from gisd.training.trainer import resolve_device
 
         cfg.validate()
@@ -873,8 +984,10 @@ class Downstream:
         self.device = resolve_device(cfg.device)
         self.skills = skills or load_skill_run(cfg.run, self.device)
         if self.skills.config.env != self.task.skill_env:
-            raise UserError(f"task {cfg.task} runs on skills learnt on {self.task.skill_env}; "
-                            f"{self.skills.path} was trained on {self.skills.config.env}")
+            raise UserError(
+                f"task {cfg.task} runs on skills learnt on {self.task.skill_env}; "
+                f"{self.skills.path} was trained on {self.skills.config.env}"
+            )
         torch.manual_seed(cfg.seed)
         self.rng = np.random.default_rng(cfg.seed)
         self.envs = TaskEnvs(self.task, cfg.num_envs, cfg.goal_quadrant or None)
@@ -884,13 +997,23 @@ class Downstream:
         D = self.skills.skill_dim
         rep = self.skills.space.representation if self.equivariant else None
         actor, critic = build_high_level(self.envs.observation_space, self.envs.symmetry, D, rep, tuple(cfg.hidden))
-        self.agent = HighLevelSAC(actor, critic, skill_dim=D, lr=cfg.lr, discount=cfg.discount, tau=cfg.tau,
-                                  alpha_init=cfg.alpha_init, target_entropy=-cfg.target_entropy_scale * D, device=self.device)
+        self.agent = HighLevelSAC(
+            actor,
+            critic,
+            skill_dim=D,
+            lr=cfg.lr,
+            discount=cfg.discount,
+            tau=cfg.tau,
+            alpha_init=cfg.alpha_init,
+            target_entropy=-cfg.target_entropy_scale * D,
+            device=self.device,
+        )
         self.steps_per_epoch = cfg.num_envs * self.envs.horizon
         self.epochs = math.ceil(cfg.steps / self.steps_per_epoch)
         per_epoch = cfg.num_envs * math.ceil(self.envs.horizon / cfg.k)
-        self.buffer = TransitionBuffer(min(cfg.buffer_size, self.epochs * per_epoch),
-                                       self.envs.observation_space.sample(), D)
+        self.buffer = TransitionBuffer(
+            min(cfg.buffer_size, self.epochs * per_epoch), self.envs.observation_space.sample(), D
+        )
         self.metrics = DownstreamMetricsLog(self.out / "metrics.csv") if self.out is not None else None
         self.epoch, self.env_steps, self.wall_time = 0, 0, 0.0
         self.resumed_from: Path | None = None
@@ -920,15 +1043,18 @@ class Downstream:
         if diff:
             raise UserError(f"--resume: {self.out} was made with another config ({diff})")
         if not ckpt.checkpoint_paths(self.out) and (self.out / "highlevel.pt").exists():
-            raise UserError(f"--resume: {self.out} holds a finished run without checkpoints to continue from; "
-                            "choose another --out")
+            raise UserError(
+                f"--resume: {self.out} holds a finished run without checkpoints to continue from; choose another --out"
+            )
         return True
 
     def prepare_folder(self) -> None:
         """Create the run folder (config.json, an empty metrics.csv); a resumed run updates config.json,
         where only RESUMABLE_CHANGES can differ."""
         if not self.resume and (self.out / "config.json").exists():
-            raise UserError(f"{self.out} already holds a downstream run; pass --resume to continue it or choose another --out")
+            raise UserError(
+                f"{self.out} already holds a downstream run; pass --resume to continue it or choose another --out"
+            )
         try:
             self.out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
@@ -958,20 +1084,31 @@ class Downstream:
             cuda_rng = state.get("cuda_rng")
             if cuda_rng and torch.cuda.is_available() and len(cuda_rng) == torch.cuda.device_count():
                 torch.cuda.set_rng_state_all(cuda_rng)
-            self.epoch, self.env_steps, self.wall_time = int(state["epoch"]), int(state["env_steps"]), float(state["wall_time"])
+            self.epoch, self.env_steps, self.wall_time = (
+                int(state["epoch"]),
+                int(state["env_steps"]),
+                float(state["wall_time"]),
+            )
         except UserError as exc:  # the buffer's shapes
             raise UserError(f"checkpoint {path} does not fit this run ({exc})") from None
         except (KeyError, IndexError, TypeError, ValueError, RuntimeError, AttributeError) as exc:
-            raise UserError(f"checkpoint {path} does not fit this run ({type(exc).__name__}: "
-                            f"{str(exc).splitlines()[0][:160] if str(exc) else ''})") from None
+            raise UserError(
+                f"checkpoint {path} does not fit this run ({type(exc).__name__}: "
+                f"{str(exc).splitlines()[0][:160] if str(exc) else ''})"
+            ) from None
 
     def save_checkpoint(self) -> Path:
         """ckpt_<epoch>.pt, written atomically: everything `--resume` needs to continue exactly."""
         path = self.out / f"ckpt_{self.epoch}.pt"
         payload = {
-            "highlevel": self.agent.training_state(), "buffer": self.buffer.state_dict(),
-            "numpy_rng": rng_state_to(self.rng.bit_generator.state), "torch_rng": torch.get_rng_state(),
-            "epoch": self.epoch, "env_steps": self.env_steps, "wall_time": self.wall_time, "config": self.cfg.to_dict(),
+            "highlevel": self.agent.training_state(),
+            "buffer": self.buffer.state_dict(),
+            "numpy_rng": rng_state_to(self.rng.bit_generator.state),
+            "torch_rng": torch.get_rng_state(),
+            "epoch": self.epoch,
+            "env_steps": self.env_steps,
+            "wall_time": self.wall_time,
+            "config": self.cfg.to_dict(),
             "equivariant": self.equivariant,
         }
         if self.device.type == "cuda":
@@ -985,8 +1122,16 @@ class Downstream:
         """highlevel.pt, the trained policy that `load_downstream` reads."""
         path = self.out / "highlevel.pt"
         with writing(path):
-            ckpt.save_checkpoint(path, {"highlevel": self.agent.training_state(), "config": self.cfg.to_dict(),
-                                        "equivariant": self.equivariant, "epoch": self.epoch, "env_steps": self.env_steps})
+            ckpt.save_checkpoint(
+                path,
+                {
+                    "highlevel": self.agent.training_state(),
+                    "config": self.cfg.to_dict(),
+                    "equivariant": self.equivariant,
+                    "epoch": self.epoch,
+                    "env_steps": self.env_steps,
+                },
+            )
         return path
 
     # ---------------------------------------------------------------- one epoch
@@ -1020,11 +1165,25 @@ class Downstream:
                     ep = self.collect_epoch()
                     stats = self.update_epoch()
                     self.epoch += 1
-                    row = {"epoch": self.epoch, "env_steps": self.env_steps, "episodes": self.epoch * self.cfg.num_envs,
-                           "return": float(ep.returns.mean()), "return_std": float(ep.returns.std()), **stats}
+                    row = {
+                        "epoch": self.epoch,
+                        "env_steps": self.env_steps,
+                        "episodes": self.epoch * self.cfg.num_envs,
+                        "return": float(ep.returns.mean()),
+                        "return_std": float(ep.returns.std()),
+                        **stats,
+                    }
                     if self.epoch % self.cfg.eval_every == 0 or self.epoch == self.epochs:
-                        row["eval_return"] = float(evaluate(self.agent, self.skills, self.envs, k=self.cfg.k,
-                                                            episodes=self.cfg.eval_episodes, seed=10_000 + self.cfg.seed).mean())
+                        row["eval_return"] = float(
+                            evaluate(
+                                self.agent,
+                                self.skills,
+                                self.envs,
+                                k=self.cfg.k,
+                                episodes=self.cfg.eval_episodes,
+                                seed=10_000 + self.cfg.seed,
+                            ).mean()
+                        )
                     dt = time.perf_counter() - t0
                     self.wall_time += dt
                     row.update(sps=round(self.steps_per_epoch / dt, 1), wall_time=round(self.wall_time, 2))
@@ -1032,7 +1191,9 @@ class Downstream:
                         bar.update(self.steps_per_epoch)
                         bar.set_postfix(ret=f"{row['return']:.1f}")
                     last = row
-                    if end_epoch(self, writer, row, sig, total_epochs=self.epochs, checkpoint_every=self.cfg.checkpoint_every):
+                    if end_epoch(
+                        self, writer, row, sig, total_epochs=self.epochs, checkpoint_every=self.cfg.checkpoint_every
+                    ):
                         break
         finally:
             if bar is not None:
@@ -1045,16 +1206,23 @@ class Downstream:
         """The last row of metrics.csv, numbers as numbers and empty cells left out ({} when there is none)."""
         rows = self.metrics.read() if self.metrics is not None and self.metrics.path.exists() else []
         out: dict = {}
-        for key, v in (rows[-1].items() if rows else ()):
+        for key, v in rows[-1].items() if rows else ():
             with suppress(TypeError, ValueError):
                 out[key] = int(v) if key in ("epoch", "env_steps", "episodes") else float(v)
         return out
 
     def transfer(self) -> dict:
         """`evaluate_transfer` of the trained policy, written to transfer.json."""
-        result = evaluate_transfer(self.agent, self.skills, self.envs, k=self.cfg.k, episodes=self.cfg.transfer_episodes,
-                                   seed=20_000 + self.cfg.seed, trained_quadrant=self.cfg.goal_quadrant,
-                                   equivariant=self.equivariant)
+        result = evaluate_transfer(
+            self.agent,
+            self.skills,
+            self.envs,
+            k=self.cfg.k,
+            episodes=self.cfg.transfer_episodes,
+            seed=20_000 + self.cfg.seed,
+            trained_quadrant=self.cfg.goal_quadrant,
+            equivariant=self.equivariant,
+        )
         if self.out is not None:
             ckpt.atomic_write_text(self.out / "transfer.json", json.dumps(result, indent=2) + "\n")
         return result

@@ -45,8 +45,10 @@ def env_id(name: str) -> str:
         return _user_env(name)
     if name in gym.registry:
         return name
-    raise ValueError(f"unknown environment {name!r}; valid: {', '.join(ENVS)}, a registered Gymnasium id, or "
-                     f"package.module:Class for an environment of one's own")
+    raise ValueError(
+        f"unknown environment {name!r}; valid: {', '.join(ENVS)}, a registered Gymnasium id, or "
+        f"package.module:Class for an environment of one's own"
+    )
 
 
 def is_user_env(name: str) -> bool:

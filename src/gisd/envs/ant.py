@@ -64,7 +64,9 @@ def ant_observation(qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
     return np.concatenate([np.asarray(qpos)[..., :15], np.asarray(qvel)[..., :14]], axis=-1)
 
 
-def ant_reset(model: mujoco.MjModel, rng: np.random.Generator, size: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+def ant_reset(
+    model: mujoco.MjModel, rng: np.random.Generator, size: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Initial (qpos, qvel): qpos0 + U(-0.1, 0.1) and 0.1 · N(0, 1), with a leading axis of `size` if given.
 
     qpos0 is the model's rest pose (torso at height 0.75, all joints at 0), which is what METRA's
@@ -219,7 +221,9 @@ class AntEnv(gym.Env):
         state = np.asarray(state, dtype=np.float64)
         size = m.nq + m.nv + m.na
         if state.shape != (size,):
-            raise ValueError(f"an Ant state is a vector of size {size} (qpos {m.nq} + qvel {m.nv} + act {m.na}), got shape {state.shape}")
+            raise ValueError(
+                f"an Ant state is a vector of size {size} (qpos {m.nq} + qvel {m.nv} + act {m.na}), got shape {state.shape}"
+            )
         self._set_physics(state[: m.nq], state[m.nq : m.nq + m.nv], state[m.nq + m.nv :])
         return self._get_obs()
 

@@ -100,7 +100,9 @@ def inside_wall(xy: np.ndarray, walls: np.ndarray = WALLS) -> np.ndarray:
     return np.any(np.all((lo < p) & (p < hi), axis=-1), axis=-1)
 
 
-def _first_contact(p: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _first_contact(
+    p: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Where the segments p → p + d (N, 2) first enter the interior of a wall with corners lo, hi (W, 2).
 
     Returns the fraction t ∈ [0, 1] of the segment travelled before contact (1 without contact), the
@@ -249,14 +251,17 @@ class PlanarArenaEnv(gym.Env):
         return self._xy.copy()
 
 
-def check_point_state(state: np.ndarray, shape: tuple[int, ...], walls: np.ndarray = WALLS,
-                      half_width: float = HALF_WIDTH) -> np.ndarray:
+def check_point_state(
+    state: np.ndarray, shape: tuple[int, ...], walls: np.ndarray = WALLS, half_width: float = HALF_WIDTH
+) -> np.ndarray:
     """The state as a float64 array, after checking its shape and that every point is inside the outer wall, not in a wall."""
     xy = np.array(state, dtype=np.float64)
     if xy.shape != shape:
         raise ValueError(f"point-mass state must have shape {shape}, got {xy.shape}")
     if not np.all(np.isfinite(xy)) or np.any(np.abs(xy) > half_width):
-        raise ValueError(f"point-mass state must be finite and inside [-{half_width:g}, {half_width:g}]², got {xy.tolist()}")
+        raise ValueError(
+            f"point-mass state must be finite and inside [-{half_width:g}, {half_width:g}]², got {xy.tolist()}"
+        )
     if np.any(inside_wall(xy, walls)):
         raise ValueError(f"point-mass state lies inside a wall: {xy.tolist()}")
     return xy

@@ -209,7 +209,11 @@ def _check(env, samples, seed, tol, obs_tol, reset_samples, alpha) -> SymmetryRe
     state_size = len(transitions[0][0])
     state_groups = group_indices(sym.state_groups, state_size) or _default_groups("state", state_size)
     flat_obs, obs_layout = _flatten(obs)
-    obs_groups = group_indices(sym.obs_groups, flat_obs.size) or _layout_groups(obs_layout) or _default_groups("obs", flat_obs.size)
+    obs_groups = (
+        group_indices(sym.obs_groups, flat_obs.size)
+        or _layout_groups(obs_layout)
+        or _default_groups("obs", flat_obs.size)
+    )
     layout = {
         "step state": (state_groups, tol, None),
         "step observation": (obs_groups, obs_tol, sym.obs_mean_tol),
@@ -225,7 +229,9 @@ def _check(env, samples, seed, tol, obs_tol, reset_samples, alpha) -> SymmetryRe
     return report
 
 
-def _sample_errors(check, element, diffs: np.ndarray, groups: dict, tol: float, mean_tol: float | None = None) -> list[GroupError]:
+def _sample_errors(
+    check, element, diffs: np.ndarray, groups: dict, tol: float, mean_tol: float | None = None
+) -> list[GroupError]:
     """Per group: the largest error in the group for each sample, then its max and median over samples."""
     diffs = np.where(np.isnan(diffs), np.inf, diffs)  # a NaN on either side is an infinite error
     out = []
@@ -235,8 +241,16 @@ def _sample_errors(check, element, diffs: np.ndarray, groups: dict, tol: float, 
         worst = int(idx[int(np.argmax(block[int(np.argmax(per_sample))]))])
         out.append(
             GroupError(
-                check, element, group, tuple(int(i) for i in idx),
-                float(per_sample.max()), float(np.median(per_sample)), float(block.mean()), worst, tol, mean_tol,
+                check,
+                element,
+                group,
+                tuple(int(i) for i in idx),
+                float(per_sample.max()),
+                float(np.median(per_sample)),
+                float(block.mean()),
+                worst,
+                tol,
+                mean_tol,
             )
         )
     return out
@@ -264,8 +278,15 @@ def _reset_errors(sim: "_Sim", elements, n: int, alpha: float, groups: dict) -> 
         for group, idx in groups.items():
             out.append(
                 GroupError(
-                    "reset", repr(g), group, tuple(int(i) for i in idx),
-                    float(d[idx].max()), float(np.median(d[idx])), float(d[idx].mean()), int(idx[int(np.argmax(d[idx]))]), critical,
+                    "reset",
+                    repr(g),
+                    group,
+                    tuple(int(i) for i in idx),
+                    float(d[idx].max()),
+                    float(np.median(d[idx])),
+                    float(d[idx].mean()),
+                    int(idx[int(np.argmax(d[idx]))]),
+                    critical,
                 )
             )
     return out
@@ -329,7 +350,9 @@ class _Sim:
         self.base = getattr(env, "unwrapped", env)
         sym = getattr(self.base, "symmetry", None)
         if not isinstance(sym, Symmetry):
-            raise ValueError(f"{_name(env)} declares no symmetry (its unwrapped env has no `symmetry` attribute of type Symmetry)")
+            raise ValueError(
+                f"{_name(env)} declares no symmetry (its unwrapped env has no `symmetry` attribute of type Symmetry)"
+            )
         for method in ("get_state", "set_state", "reset", "step"):
             if not callable(getattr(self.base, method, None)):
                 raise ValueError(f"{_name(env)} declares a symmetry but has no {method}() method")
@@ -348,7 +371,9 @@ class _Sim:
             self._sample = space.sample
         else:
             bounds = self.base.action_spec()
-            self._sample = lambda: self.rng.uniform(bounds.minimum, bounds.maximum, size=bounds.shape).astype(bounds.dtype)
+            self._sample = lambda: self.rng.uniform(bounds.minimum, bounds.maximum, size=bounds.shape).astype(
+                bounds.dtype
+            )
 
     def reset(self):
         if self._first_reset and "seed" in inspect.signature(self.base.reset).parameters:

@@ -110,8 +110,10 @@ def parse_tree(drawing: str) -> dict[Node, list[Node]]:
                 children[m] = []
                 queue.append(m)
     if len(edges) != len(nodes) - 1 or len(children) != len(nodes):
-        raise ValueError(f"the drawing is not a tree rooted at {ROOT}: {len(nodes)} nodes, {len(edges)} corridors, "
-                         f"{len(nodes) - len(children)} not reached")
+        raise ValueError(
+            f"the drawing is not a tree rooted at {ROOT}: {len(nodes)} nodes, {len(edges)} corridors, "
+            f"{len(nodes) - len(children)} not reached"
+        )
     return children
 
 
@@ -163,9 +165,10 @@ def _wall_boxes() -> np.ndarray:
     size = 2 * (int(HALF_WIDTH) + _MARGIN)
     solid = np.ones((size, size), dtype=bool)
     for x0, x1, y0, y1 in _free_boxes():
-        solid[x0 - low:x1 - low, y0 - low:y1 - low] = False
-    return np.array([(i0 + low, i1 + low, j0 + low, j1 + low) for i0, i1, j0, j1 in _maximal_rectangles(solid)],
-                    dtype=np.float64)
+        solid[x0 - low : x1 - low, y0 - low : y1 - low] = False
+    return np.array(
+        [(i0 + low, i1 + low, j0 + low, j1 + low) for i0, i1, j0, j1 in _maximal_rectangles(solid)], dtype=np.float64
+    )
 
 
 WALLS = _wall_boxes()
@@ -173,8 +176,9 @@ WALLS = _wall_boxes()
 
 LEAVES = [n for n, ms in CHILDREN.items() if not ms]
 """The dead-end nodes of one quadrant."""
-DEAD_ENDS = np.array([b for n in LEAVES for b in box_orbit(_box_around(node_centre(n), node_centre(n)))],
-                     dtype=np.float64)
+DEAD_ENDS = np.array(
+    [b for n in LEAVES for b in box_orbit(_box_around(node_centre(n), node_centre(n)))], dtype=np.float64
+)
 """The squares (x0, x1, y0, y1) of the 32 dead ends of the maze."""
 
 
@@ -211,7 +215,7 @@ def _leaf_lines(leaf: Node) -> tuple[list[np.ndarray], list[np.ndarray]]:
     far_end = centres[-1] + (centres[-1] - centres[-2]) / PITCH  # the last row of cells of the dead end
     k = _leaf_start(path)
     entry = centres[k] + 2 * (centres[k + 1] - centres[k]) / PITCH  # the first row of cells past the junction
-    return [ROUTE_START] + centres + [far_end], [entry] + centres[k + 1:] + [far_end]
+    return [ROUTE_START] + centres + [far_end], [entry] + centres[k + 1 :] + [far_end]
 
 
 def scripted_waypoints() -> list[np.ndarray]:

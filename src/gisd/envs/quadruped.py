@@ -133,6 +133,7 @@ def floor_texture(kind: str = "radial", texels: int = FLOOR_TEXELS, half_size: f
         ring = np.minimum(np.rint(np.hypot(x, y) * ((radii.size - 1) / FLOOR_RADIUS)), radii.size - 1).astype(np.intp)
         image = np.round(255 * palette).astype(np.uint8)[checker, ring]
     elif kind == "xy":
+
         def ramp(u):
             return np.clip(0.5 + 0.5 * u / FLOOR_RADIUS, 0.0, 1.0)
 
@@ -162,8 +163,16 @@ def build_model(floor: str = "radial") -> mujoco.MjModel:
     mjcf.find(".//light[@name='light']").set("castshadow", "false")
     asset = etree.SubElement(mjcf, "asset")
     # A placeholder of the right size; its pixels are written after compiling (see below).
-    etree.SubElement(asset, "texture", name="floor", type="2d", builtin="flat", rgb1="0 0 0",
-                     width=str(FLOOR_TEXELS), height=str(FLOOR_TEXELS))
+    etree.SubElement(
+        asset,
+        "texture",
+        name="floor",
+        type="2d",
+        builtin="flat",
+        rgb1="0 0 0",
+        width=str(FLOOR_TEXELS),
+        height=str(FLOOR_TEXELS),
+    )
     etree.SubElement(asset, "material", name="floor", texture="floor", texrepeat="1 1", texuniform="false")
     mjcf.find(".//geom[@name='floor']").set("material", "floor")
     torso = mjcf.find(".//body[@name='torso']")
@@ -320,11 +329,15 @@ class MirrorCamera:
 
     def render(self, data: mujoco.MjData) -> np.ndarray:
         self._gl.make_current()
-        mujoco.mjv_updateScene(self._model, data, self._option, None, self._camera, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        mujoco.mjv_updateScene(
+            self._model, data, self._option, None, self._camera, mujoco.mjtCatBit.mjCAT_ALL, self._scene
+        )
         mujoco.mjr_render(self._rect, self._scene, self._context)
         mujoco.mjr_readPixels(self._pixels, None, self._rect, self._context)
         n, k = self.size, SUPERSAMPLE
-        blocks = self._pixels[::-1].reshape(n, k, n, k, 3).sum(axis=(1, 3), dtype=np.uint16)  # rows run bottom-up in OpenGL
+        blocks = (
+            self._pixels[::-1].reshape(n, k, n, k, 3).sum(axis=(1, 3), dtype=np.uint16)
+        )  # rows run bottom-up in OpenGL
         return ((blocks + k * k // 2) // (k * k)).astype(np.uint8)
 
     def close(self) -> None:
@@ -348,7 +361,9 @@ class _QuadrupedBase(gym.Env):
 
     def __init__(self, floor: str = "radial", render_mode: str | None = None):
         if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ValueError(f"render_mode must be one of {[None, *self.metadata['render_modes']]}, got {render_mode!r}")
+            raise ValueError(
+                f"render_mode must be one of {[None, *self.metadata['render_modes']]}, got {render_mode!r}"
+            )
         self.render_mode = render_mode
         self.model = build_model(floor)
         self.data = mujoco.MjData(self.model)
@@ -405,7 +420,9 @@ class _QuadrupedBase(gym.Env):
         if a.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
         if not np.all(np.isfinite(a)):
-            raise ValueError(f"action contains NaN or infinite values at indices {np.flatnonzero(~np.isfinite(a)).tolist()}")
+            raise ValueError(
+                f"action contains NaN or infinite values at indices {np.flatnonzero(~np.isfinite(a)).tolist()}"
+            )
         self.data.ctrl[:] = self._ctrl_mid + self._ctrl_half * np.clip(a, -1.0, 1.0)
         mujoco.mj_step(self.model, self.data, nstep=CONTROL_SUBSTEPS * ACTION_REPEAT)
         info = self._info()
@@ -487,11 +504,19 @@ class QuadrupedStateEnv(_QuadrupedBase):
 
     def _default_symmetry(self) -> Symmetry:
         action, state = self._representations()
-        obs = signed_permutation_representation(C2, [_concat(self.mirror["qpos"], self.mirror["qvel"])], name="quadruped_obs")
+        obs = signed_permutation_representation(
+            C2, [_concat(self.mirror["qpos"], self.mirror["qvel"])], name="quadruped_obs"
+        )
         groups = quadruped_state_groups(self.model)
         return Symmetry(
-            C2, action_rep=action, state_rep=state, obs_rep=obs, skill_irreps=SKILL_IRREPS, xy_rep=xy_representation(),
-            state_groups=groups, obs_groups={k: v for k, v in groups.items() if k != "actuator state"},
+            C2,
+            action_rep=action,
+            state_rep=state,
+            obs_rep=obs,
+            skill_irreps=SKILL_IRREPS,
+            xy_rep=xy_representation(),
+            state_groups=groups,
+            obs_groups={k: v for k, v in groups.items() if k != "actuator state"},
         )
 
     def _observation(self) -> np.ndarray:
@@ -520,8 +545,15 @@ class QuadrupedEnv(_QuadrupedBase):
     def _default_symmetry(self) -> Symmetry:
         action, state = self._representations()
         return Symmetry(
-            C2, action_rep=action, state_rep=state, obs_transform=flip_pixels, skill_irreps=SKILL_IRREPS,
-            xy_rep=xy_representation(), state_groups=quadruped_state_groups(self.model), obs_tol=PIXEL_TOL, obs_mean_tol=PIXEL_MEAN_TOL,
+            C2,
+            action_rep=action,
+            state_rep=state,
+            obs_transform=flip_pixels,
+            skill_irreps=SKILL_IRREPS,
+            xy_rep=xy_representation(),
+            state_groups=quadruped_state_groups(self.model),
+            obs_tol=PIXEL_TOL,
+            obs_mean_tol=PIXEL_MEAN_TOL,
         )
 
     def _pixels(self, fill: bool) -> np.ndarray:
@@ -575,7 +607,9 @@ class _GoalTask:
         state = np.asarray(state, dtype=np.float64)
         n = self._physics_size()
         if state.shape != (n + 2,):
-            raise ValueError(f"a QuadrupedGoal state is a vector of size {n + 2} (physics {n} + goal 2), got shape {state.shape}")
+            raise ValueError(
+                f"a QuadrupedGoal state is a vector of size {n + 2} (physics {n} + goal 2), got shape {state.shape}"
+            )
         self.goal = state[n:].copy()
         return super().set_state(state[:n])
 
@@ -595,8 +629,15 @@ class QuadrupedGoalEnv(_GoalTask, QuadrupedEnv):
         action, _ = self._representations()
         state, groups = self._goal_state_symmetry()
         return Symmetry(
-            C2, action_rep=action, state_rep=state, obs_transform=self._act_on_obs, skill_irreps=SKILL_IRREPS,
-            xy_rep=xy_representation(), state_groups=groups, obs_tol=PIXEL_TOL, obs_mean_tol=PIXEL_MEAN_TOL,
+            C2,
+            action_rep=action,
+            state_rep=state,
+            obs_transform=self._act_on_obs,
+            skill_irreps=SKILL_IRREPS,
+            xy_rep=xy_representation(),
+            state_groups=groups,
+            obs_tol=PIXEL_TOL,
+            obs_mean_tol=PIXEL_MEAN_TOL,
         )
 
     @staticmethod
@@ -625,12 +666,19 @@ class QuadrupedStateGoalEnv(_GoalTask, QuadrupedStateEnv):
         action, _ = self._representations()
         state, groups = self._goal_state_symmetry()
         m, n = self.mirror, self.model.nq + self.model.nv
-        obs = signed_permutation_representation(C2, [_concat(m["qpos"], m["qvel"], ([0, 1], [1, -1]))],
-                                                name="quadruped_goal_obs")
+        obs = signed_permutation_representation(
+            C2, [_concat(m["qpos"], m["qvel"], ([0, 1], [1, -1]))], name="quadruped_goal_obs"
+        )
         obs_groups = {k: v for k, v in groups.items() if k not in ("actuator state", "goal")} | {"goal": [n, n + 1]}
         return Symmetry(
-            C2, action_rep=action, state_rep=state, obs_rep=obs, skill_irreps=SKILL_IRREPS, xy_rep=xy_representation(),
-            state_groups=groups, obs_groups=obs_groups,
+            C2,
+            action_rep=action,
+            state_rep=state,
+            obs_rep=obs,
+            skill_irreps=SKILL_IRREPS,
+            xy_rep=xy_representation(),
+            state_groups=groups,
+            obs_groups=obs_groups,
         )
 
     def _observation(self) -> np.ndarray:

@@ -23,14 +23,68 @@ DATA = Path(__file__).parent / "data"
 OFFICIAL: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
     # METRA's ant_preset (29-d: qpos[:15], qvel[:14])
     "ant": (
-        (0.00486117, 0.011312, 0.7022248, 0.8454677, -0.00102548, -0.00300276, 0.00311523, -0.00139029,
-         0.8607109, -0.00185301, -0.8556998, 0.00343217, -0.8585605, -0.00109082, 0.8558013, 0.00278213,
-         0.00618173, -0.02584622, -0.00599026, -0.00379596, 0.00526138, -0.0059213, 0.27686235, 0.00512205,
-         -0.27617684, -0.0033233, -0.2766923, 0.00268359, 0.27756855),
-        (0.62473416, 0.61958003, 0.1717569, 0.28629342, 0.20020866, 0.20572574, 0.34922406, 0.40098143,
-         0.3114514, 0.4024826, 0.31057045, 0.40343934, 0.3110796, 0.40245822, 0.31100526, 0.81786263,
-         0.8166509, 0.9870919, 1.7525449, 1.7468817, 1.8596431, 4.502961, 4.4070187, 4.522444, 4.3518476,
-         4.5105968, 4.3704205, 4.5175962, 4.3704395),
+        (
+            0.00486117,
+            0.011312,
+            0.7022248,
+            0.8454677,
+            -0.00102548,
+            -0.00300276,
+            0.00311523,
+            -0.00139029,
+            0.8607109,
+            -0.00185301,
+            -0.8556998,
+            0.00343217,
+            -0.8585605,
+            -0.00109082,
+            0.8558013,
+            0.00278213,
+            0.00618173,
+            -0.02584622,
+            -0.00599026,
+            -0.00379596,
+            0.00526138,
+            -0.0059213,
+            0.27686235,
+            0.00512205,
+            -0.27617684,
+            -0.0033233,
+            -0.2766923,
+            0.00268359,
+            0.27756855,
+        ),
+        (
+            0.62473416,
+            0.61958003,
+            0.1717569,
+            0.28629342,
+            0.20020866,
+            0.20572574,
+            0.34922406,
+            0.40098143,
+            0.3114514,
+            0.4024826,
+            0.31057045,
+            0.40343934,
+            0.3110796,
+            0.40245822,
+            0.31100526,
+            0.81786263,
+            0.8166509,
+            0.9870919,
+            1.7525449,
+            1.7468817,
+            1.8596431,
+            4.502961,
+            4.4070187,
+            4.522444,
+            4.3518476,
+            4.5105968,
+            4.3704205,
+            4.5175962,
+            4.3704395,
+        ),
     ),
 }
 """The preset statistics (mean, std) of METRA's official code, per environment."""
@@ -64,13 +118,17 @@ def observation_statistics(env: str, source: str = "official") -> tuple[np.ndarr
         raise UserError(f"unknown obs_stats {source!r}; valid: {', '.join(SOURCES)}")
     if source == "official":
         if env not in OFFICIAL:
-            raise UserError(f"METRA's code has no preset statistics for {env!r} (it has them for {', '.join(OFFICIAL)}); "
-                            f"use obs_stats=recomputed, or normalize_obs=none")
+            raise UserError(
+                f"METRA's code has no preset statistics for {env!r} (it has them for {', '.join(OFFICIAL)}); "
+                f"use obs_stats=recomputed, or normalize_obs=none"
+            )
         mean, std = OFFICIAL[env]
         return np.array(mean), np.array(std)
     path = DATA / f"{env}_obs_stats.npz"
     if not path.exists():
-        raise UserError(f"no recomputed observation statistics for {env!r}; compute them with `python -m gisd.envs.statistics {env}`")
+        raise UserError(
+            f"no recomputed observation statistics for {env!r}; compute them with `python -m gisd.envs.statistics {env}`"
+        )
     data = np.load(path)
     return data["mean"], data["std"]
 

@@ -68,7 +68,9 @@ class Symmetry:
         for name in ("action_rep", "state_rep", "obs_rep", "xy_rep"):
             rep = getattr(self, name)
             if rep is not None and rep.group != self.group:
-                raise ValueError(f"Symmetry.{name} is a representation of {rep.group.name}, but the symmetry's group is {self.group.name}")
+                raise ValueError(
+                    f"Symmetry.{name} is a representation of {rep.group.name}, but the symmetry's group is {self.group.name}"
+                )
         if self.obs_rep is None and self.obs_transform is None:
             raise ValueError("Symmetry needs obs_rep (vector observations) or obs_transform (any other observation)")
         FourierSpace.from_spec(self.group, self.skill_irreps)  # fail at declaration on a bad mask
@@ -92,15 +94,21 @@ class Symmetry:
         """Raise ValueError, naming both sizes, when a representation does not fit the env's spaces."""
         act_dim = int(np.prod(env.action_space.shape))
         if self.action_rep.size != act_dim:
-            raise ValueError(f"action representation has size {self.action_rep.size} but the action space has size {act_dim}")
+            raise ValueError(
+                f"action representation has size {self.action_rep.size} but the action space has size {act_dim}"
+            )
         if self.obs_rep is not None:
             obs_dim = int(np.prod(env.observation_space.shape))
             if self.obs_rep.size != obs_dim:
-                raise ValueError(f"observation representation has size {self.obs_rep.size} but the observation space has size {obs_dim}")
+                raise ValueError(
+                    f"observation representation has size {self.obs_rep.size} but the observation space has size {obs_dim}"
+                )
             _check_groups("obs_groups", self.obs_groups, obs_dim)
         state = env.unwrapped.get_state()
         if self.state_rep.size != state.shape[-1]:
-            raise ValueError(f"state representation has size {self.state_rep.size} but get_state() returns a vector of size {state.shape[-1]}")
+            raise ValueError(
+                f"state representation has size {self.state_rep.size} but get_state() returns a vector of size {state.shape[-1]}"
+            )
         _check_groups("state_groups", self.state_groups, self.state_rep.size)
 
 
@@ -108,7 +116,10 @@ def group_indices(groups: dict[str, Sequence[int] | slice] | None, size: int) ->
     """Named index groups (slices or index lists) as integer arrays into a vector of `size` entries."""
     if groups is None:
         return None
-    return {name: np.arange(size)[idx] if isinstance(idx, slice) else np.asarray(idx, dtype=np.int64) for name, idx in groups.items()}
+    return {
+        name: np.arange(size)[idx] if isinstance(idx, slice) else np.asarray(idx, dtype=np.int64)
+        for name, idx in groups.items()
+    }
 
 
 def _check_groups(what: str, groups, size: int) -> None:

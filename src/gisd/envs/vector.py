@@ -63,13 +63,26 @@ class VectorEnv(ABC):
         self._seed = seed
 
     # ---------------------------------------------------------------- the batch API
-    def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict]:
-        """Start a new episode in every environment; `seed` reseeds them (default: the construction seed, once)."""
+    def reset(self, seed: int | list[int] | None = None) -> tuple[np.ndarray, dict]:
+        """Start a new episode in every environment; `seed` reseeds them (default: the construction seed, once).
+
+        A list of S seeds splits the N environments into S blocks of N / S, block k starting as a batch of
+        N / S reset with seed k would: the seeds of a seed batch collect in one batch (`gisd.training.seed_batch`).
+        """
+        if isinstance(seed, (list, tuple)):
+            if not seed or self.num_envs % len(seed):
+                raise ValueError(f"{len(seed)} block seeds do not split {self.num_envs} environments into equal blocks")
+            obs, info = self._reset_blocks([int(s) for s in seed])
+            self.elapsed_steps = 0
+            return obs, info
         if seed is None:
             seed, self._seed = self._seed, None
         obs, info = self._reset(seed)
         self.elapsed_steps = 0
         return obs, info
+
+    def _reset_blocks(self, seeds: list[int]) -> tuple[np.ndarray, dict]:
+        raise NotImplementedError(f"{type(self).__name__} has no block-seeded reset")
 
     def step(self, actions) -> tuple[np.ndarray, dict]:
         """Step every environment; actions (N, A) are clipped to the action space, NaN or ±inf raise ValueError."""
@@ -140,6 +153,11 @@ class ArenaVectorEnv(VectorEnv):
         self._xy = initial_positions(self._rng, self.num_envs)
         return self._xy.copy(), {"xy": self._xy.copy()}
 
+    def _reset_blocks(self, seeds):
+        n = self.num_envs // len(seeds)
+        self._xy = np.concatenate([initial_positions(np.random.default_rng(s), n) for s in seeds])
+        return self._xy.copy(), {"xy": self._xy.copy()}
+
     def _step(self, actions):
         self._xy = point_mass_move(self._xy, actions, self._walls)
         return self._xy.copy(), {"xy": self._xy.copy()}
@@ -204,7 +222,14 @@ class AntVectorEnv(VectorEnv):
     def _reset(self, seed):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        qpos, qvel = ant_reset(self.model, self._rng, self.num_envs)
+        return self._start(*ant_reset(self.model, self._rng, self.num_envs))
+
+    def _reset_blocks(self, seeds):
+        n = self.num_envs // len(seeds)
+        blocks = [ant_reset(self.model, np.random.default_rng(s), n) for s in seeds]
+        return self._start(np.concatenate([q for q, _ in blocks]), np.concatenate([v for _, v in blocks]))
+
+    def _start(self, qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, dict]:
         for d in self._data:
             mujoco.mj_resetData(self.model, d)
         self._set_physics(qpos, qvel, np.zeros((self.num_envs, self.model.na)))
@@ -220,7 +245,9 @@ class AntVectorEnv(VectorEnv):
         m = self.model
         size = m.nq + m.nv + m.na
         if states.shape[1] != size:
-            raise ValueError(f"an Ant state is a vector of size {size} (qpos {m.nq} + qvel {m.nv} + act {m.na}), got {states.shape[1]}")
+            raise ValueError(
+                f"an Ant state is a vector of size {size} (qpos {m.nq} + qvel {m.nv} + act {m.na}), got {states.shape[1]}"
+            )
         self._set_physics(states[:, : m.nq], states[:, m.nq : m.nq + m.nv], states[:, m.nq + m.nv :])
         return self._run(None)[0]
 
@@ -242,8 +269,17 @@ class GymLoopVectorEnv(VectorEnv):
         super().__init__(self.envs[0], num_envs, seed)
 
     def _reset(self, seed):
-        seeds = [None] * self.num_envs if seed is None else np.random.SeedSequence(seed).generate_state(self.num_envs).tolist()
+        seeds = (
+            [None] * self.num_envs
+            if seed is None
+            else np.random.SeedSequence(seed).generate_state(self.num_envs).tolist()
+        )
         return self._gather([env.reset(seed=s) for env, s in zip(self.envs, seeds)])
+
+    def _reset_blocks(self, seeds):
+        n = self.num_envs // len(seeds)
+        per_env = [e for s in seeds for e in np.random.SeedSequence(s).generate_state(n).tolist()]
+        return self._gather([env.reset(seed=s) for env, s in zip(self.envs, per_env)])
 
     def _step(self, actions):
         results = []

@@ -84,8 +84,12 @@ def _measure(xy: np.ndarray, d: dict) -> dict:
 
 def _summary(measures: list[dict], d: dict, skills: int) -> dict:
     """Mean and standard deviation over draws (0 for one draw) of every measure that is defined."""
-    out = {"skills": skills, "draws": len(measures), "free_cells": d["free_cells"],
-           "dead_ends_total": len(d["dead_ends"]) if d["dead_ends"] is not None else None}
+    out = {
+        "skills": skills,
+        "draws": len(measures),
+        "free_cells": d["free_cells"],
+        "dead_ends_total": len(d["dead_ends"]) if d["dead_ends"] is not None else None,
+    }
     for key, name in (("cells", ""), ("frac", "frac_"), ("free_frac", "free_frac_"), ("dead_ends", "dead_ends_")):
         values = [m[key] for m in measures]
         if values[0] is None:

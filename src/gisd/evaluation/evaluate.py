@@ -63,8 +63,10 @@ def check_same_spaces(trained_on: str, env_name: str) -> None:
         return
     (obs_a, act_a, _), (obs_b, act_b, _) = spaces_of(trained_on), spaces_of(env_name)
     if obs_a != obs_b or act_a != act_b:
-        raise UserError(f"environment mismatch: the run was trained on {trained_on} (observation {obs_a}, {act_a} actions), "
-                        f"which {env_name} does not match (observation {obs_b}, {act_b} actions)")
+        raise UserError(
+            f"environment mismatch: the run was trained on {trained_on} (observation {obs_a}, {act_a} actions), "
+            f"which {env_name} does not match (observation {obs_b}, {act_b} actions)"
+        )
 
 
 def load_run_state(run_dir, device: str = "cpu") -> LoadedRun:
@@ -94,7 +96,9 @@ def load_run_state(run_dir, device: str = "cpu") -> LoadedRun:
         raise UserError(f"{run} has no readable checkpoint: " + "; ".join(errors))
     saved_env = (state.get("config") or {}).get("env", cfg.env)
     if saved_env != cfg.env:
-        raise UserError(f"environment mismatch: {path} was trained on {saved_env}, but {run / 'config.json'} says {cfg.env}")
+        raise UserError(
+            f"environment mismatch: {path} was trained on {saved_env}, but {run / 'config.json'} says {cfg.env}"
+        )
     obs_shape, action_dim, symmetry = spaces_of(cfg.env)
     agent = build_agent(cfg, obs_shape, action_dim, symmetry, resolve_device(device))
     try:
@@ -103,8 +107,10 @@ def load_run_state(run_dir, device: str = "cpu") -> LoadedRun:
         raise UserError(f"{path} holds no agent state") from None
     except RuntimeError as exc:
         first = str(exc).splitlines()[1].strip() if len(str(exc).splitlines()) > 1 else str(exc)
-        raise UserError(f"{path} does not fit the networks of {cfg.algo} on {cfg.env} in its config.json "
-                        f"(environment or network mismatch: {first[:160]})") from None
+        raise UserError(
+            f"{path} does not fit the networks of {cfg.algo} on {cfg.env} in its config.json "
+            f"(environment or network mismatch: {first[:160]})"
+        ) from None
     agent.eval()
     return LoadedRun(cfg, agent, int(state.get("epoch", 0)), int(state.get("env_steps", 0)), path)
 
@@ -142,8 +148,11 @@ def rollout_skills(agent, env_name: str, z: np.ndarray, seed: int, deterministic
 def coverage_metrics(xy: np.ndarray, region=None, dead_ends=None) -> dict:
     """METRA's count of visited 1×1 cells, GISD's fraction of the region's cells (None without a region) and
     how many of the environment's dead ends the skills reach (None where it declares none: the maze does)."""
-    return {"coverage": coverage(xy), "coverage_frac": region_coverage(xy, region) if region is not None else None,
-            "dead_ends": dead_ends_reached(xy, dead_ends) if dead_ends is not None else None}
+    return {
+        "coverage": coverage(xy),
+        "coverage_frac": region_coverage(xy, region) if region is not None else None,
+        "dead_ends": dead_ends_reached(xy, dead_ends) if dead_ends is not None else None,
+    }
 
 
 def coverage_region(env_name: str):
@@ -151,9 +160,19 @@ def coverage_region(env_name: str):
     return None if region is None else tuple(float(v) for v in region)
 
 
-def evaluate_run(run_dir, *, skills: int = METRA_SKILLS, seed: int | None = None, env_name: str | None = None,
-                 video: bool = False, orbit: bool = False, horizon: int | None = None, orbit_skills: int = 8,
-                 out_dir=None, device: str = "cpu") -> dict:
+def evaluate_run(
+    run_dir,
+    *,
+    skills: int = METRA_SKILLS,
+    seed: int | None = None,
+    env_name: str | None = None,
+    video: bool = False,
+    orbit: bool = False,
+    horizon: int | None = None,
+    orbit_skills: int = 8,
+    out_dir=None,
+    device: str = "cpu",
+) -> dict:
     """Evaluate the newest checkpoint of a run and write figures and eval.json into `out_dir` (default RUN/eval).
 
     :param skills: trajectories (METRA: 48), one skill each, z uniform on the sphere, deterministic actions.
@@ -183,15 +202,30 @@ def evaluate_run(run_dir, *, skills: int = METRA_SKILLS, seed: int | None = None
     region = coverage_region(env_name)
     what = f"{method_name(cfg)} on {env_name}, {loaded.env_steps:,} env steps"
     result = {
-        "run": str(run_dir), "checkpoint": loaded.checkpoint.name, "epoch": loaded.epoch, "env_steps": loaded.env_steps,
-        "env": env_name, "algo": cfg.algo, "policy": cfg.policy if cfg.algo == "gisd" else None,
-        "skills": skills, "skill_dim": agent.skill_dim, "seed": {"skills": skill_seed, "start": env_seed},
-        "deterministic": True, "episode_steps": traj["xy"].shape[1] - 1,
-        **coverage_metrics(traj["xy"], region, declared(env_name, "dead_ends")), "coverage_region": list(region) if region is not None else None,
+        "run": str(run_dir),
+        "checkpoint": loaded.checkpoint.name,
+        "epoch": loaded.epoch,
+        "env_steps": loaded.env_steps,
+        "env": env_name,
+        "algo": cfg.algo,
+        "policy": cfg.policy if cfg.algo == "gisd" else None,
+        "skills": skills,
+        "skill_dim": agent.skill_dim,
+        "seed": {"skills": skill_seed, "start": env_seed},
+        "deterministic": True,
+        "episode_steps": traj["xy"].shape[1] - 1,
+        **coverage_metrics(traj["xy"], region, declared(env_name, "dead_ends")),
+        "coverage_region": list(region) if region is not None else None,
         "files": {"skills": "skills.png", "phi": "phi.png"},
     }
-    plots.plot_skills(traj["xy"], z, out / "skills.png", title=f"{what}: {result['coverage']} cells", region=region,
-                      walls=declared(env_name, "walls"))
+    plots.plot_skills(
+        traj["xy"],
+        z,
+        out / "skills.png",
+        title=f"{what}: {result['coverage']} cells",
+        region=region,
+        walls=declared(env_name, "walls"),
+    )
     plots.plot_phi(traj["phi"], z, out / "phi.png", title=f"φ(s_t) of {skills} skills, {what}")
     if video:
         plots.write_trajectory_video(traj["xy"], z, out / "video.gif", title=what, region=region)
@@ -223,8 +257,18 @@ def orbit_summary(o: dict) -> dict:
     set_keys = ("set_asymmetry_cells", "set_asymmetry_trajectories", "set_skills")
     if not o.get("defined", True):
         return {"defined": False, "reason": o.get("reason"), **{k: o[k] for k in set_keys if k in o}}
-    keys = ("defined", "group", "skills", "horizon", "chaos_horizon", "summary_step", "orbit_error", "orbit_error_max",
-            "orbit_error_xy", "skill_representation") + set_keys
+    keys = (
+        "defined",
+        "group",
+        "skills",
+        "horizon",
+        "chaos_horizon",
+        "summary_step",
+        "orbit_error",
+        "orbit_error_max",
+        "orbit_error_xy",
+        "skill_representation",
+    ) + set_keys
     return {k: o[k] for k in keys if k in o}
 
 

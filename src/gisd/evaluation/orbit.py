@@ -52,8 +52,10 @@ def orbit_skill_representation(cfg, symmetry, skill_dim: int):
         return skill_space(cfg, symmetry).representation
     rep = symmetry.skill_space.representation
     if rep.size != skill_dim:
-        raise UndefinedOrbitError(f"METRA's skills have dimension {skill_dim}, GISD's skill space on {cfg.env} "
-                                  f"({symmetry.skill_irreps}) has dimension {rep.size}: g·z is undefined")
+        raise UndefinedOrbitError(
+            f"METRA's skills have dimension {skill_dim}, GISD's skill space on {cfg.env} "
+            f"({symmetry.skill_irreps}) has dimension {rep.size}: g·z is undefined"
+        )
     return rep
 
 
@@ -71,8 +73,17 @@ class _Float64Policy:
         return tanh_gaussian_sample(mean, log_std, deterministic=True)[0].numpy()
 
 
-def orbit_consistency(agent, cfg, env_name: str | None = None, *, skills=8, horizon: int | None = None, seed: int = 0,
-                      perturbation: float = 1e-10, chaos_tol: float = 1e-3) -> dict:
+def orbit_consistency(
+    agent,
+    cfg,
+    env_name: str | None = None,
+    *,
+    skills=8,
+    horizon: int | None = None,
+    seed: int = 0,
+    perturbation: float = 1e-10,
+    chaos_tol: float = 1e-3,
+) -> dict:
     """Roll out (g·s₀, g·z) for every g ∈ G and compare with g applied to the rollout of (s₀, z).
 
     :param agent: a SkillAgent (its actor is copied to float64; the agent itself is untouched).
@@ -137,22 +148,37 @@ def orbit_consistency(agent, cfg, env_name: str | None = None, *, skills=8, hori
     state_err = np.stack([state_error(S[:, b], symmetry.act_state(g, ref)) for b, g in enumerate(elements)], axis=1)
     sens_state = state_error(S[:, -1], ref)
     out = {
-        "defined": True, "env": env_name, "algo": cfg.algo, "policy": cfg.policy if cfg.algo == "gisd" else None,
-        "group": symmetry.group.name, "elements": [repr(g) for g in elements], "skills": n, "horizon": H,
-        "episode_steps": T, "seed": seed, "perturbation": perturbation, "chaos_tol": chaos_tol,
-        "skill_representation": skill_rep.name, "precision": "float64", "steps": list(range(H + 1)),
+        "defined": True,
+        "env": env_name,
+        "algo": cfg.algo,
+        "policy": cfg.policy if cfg.algo == "gisd" else None,
+        "group": symmetry.group.name,
+        "elements": [repr(g) for g in elements],
+        "skills": n,
+        "horizon": H,
+        "episode_steps": T,
+        "seed": seed,
+        "perturbation": perturbation,
+        "chaos_tol": chaos_tol,
+        "skill_representation": skill_rep.name,
+        "precision": "float64",
+        "steps": list(range(H + 1)),
     }
     others = state_err[:, 1:]  # g ≠ e: (t, |G|-1, skill)
     out["state_error_mean"] = others.mean(axis=(1, 2)).tolist()
     out["state_error_max"] = others.max(axis=(1, 2)).tolist()
-    out["state_error_by_element"] = {repr(g): state_err[:, b].mean(axis=-1).tolist() for b, g in enumerate(elements) if b}
+    out["state_error_by_element"] = {
+        repr(g): state_err[:, b].mean(axis=-1).tolist() for b, g in enumerate(elements) if b
+    }
     out["sensitivity_state_mean"] = sens_state.mean(axis=-1).tolist()
     out["sensitivity_state_max"] = sens_state.max(axis=-1).tolist()
     if has_xy:
         # positions are reported by steps only, so the (x, y) curves start at t = 1 (null at t = 0)
         X = np.stack(xys).reshape(H, blocks, n, 2)
-        xy_err = np.stack([np.linalg.norm(X[:, b] - symmetry.xy_rep.apply(g, X[:, 0]), axis=-1)
-                           for b, g in enumerate(elements)], axis=1)[:, 1:]
+        xy_err = np.stack(
+            [np.linalg.norm(X[:, b] - symmetry.xy_rep.apply(g, X[:, 0]), axis=-1) for b, g in enumerate(elements)],
+            axis=1,
+        )[:, 1:]
         xy_sens = np.linalg.norm(X[:, -1] - X[:, 0], axis=-1)
         out["xy_error_mean"] = [None] + xy_err.mean(axis=(1, 2)).tolist()
         out["xy_error_max"] = [None] + xy_err.max(axis=(1, 2)).tolist()
@@ -165,4 +191,3 @@ def orbit_consistency(agent, cfg, env_name: str | None = None, *, skills=8, hori
     out["orbit_error_max"] = float(others[: t + 1].max())
     out["orbit_error_xy"] = out["xy_error_mean"][t] if has_xy else None
     return out
-

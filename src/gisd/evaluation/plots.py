@@ -33,7 +33,7 @@ def save_figure(fig, path: Path) -> None:
 def plot_skills(xy: np.ndarray, z: np.ndarray, path: Path, title: str = "", region=None, walls=None) -> None:
     """xy (skills, T+1, 2): one line per skill, coloured by the skill."""
     fig, ax = plt.subplots(figsize=(5, 5))
-    for w in ([] if walls is None else walls):
+    for w in [] if walls is None else walls:
         (x0, x1, y0, y1) = w
         ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, color="0.8", zorder=0))
     for traj, c in zip(xy, skill_colours(z)):
@@ -49,8 +49,14 @@ def plot_skills(xy: np.ndarray, z: np.ndarray, path: Path, title: str = "", regi
     save_figure(fig, path)
 
 
-def plot_curves(curves: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray | None]], path: Path, xlabel: str,
-                ylabel: str, title: str = "", references: dict[str, float] | None = None) -> None:
+def plot_curves(
+    curves: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray | None]],
+    path: Path,
+    xlabel: str,
+    ylabel: str,
+    title: str = "",
+    references: dict[str, float] | None = None,
+) -> None:
     """curves: label -> (x, mean, standard error), shaded ± standard error; an SE of None draws no band.
 
     references: label -> a level drawn as a labelled horizontal line (a random policy's coverage).
@@ -102,8 +108,12 @@ def plot_phi(phi: np.ndarray, z: np.ndarray, path: Path, title: str = "") -> Non
             ax.plot(traj[-1, i], traj[-1, j], "o", color=c, ms=3)
         reach = np.abs(phi[..., [i, j]]).max() or 1.0
         for zk, c in zip(z, colours):
-            ax.annotate("", xy=(0.9 * reach * zk[i], 0.9 * reach * zk[j]), xytext=(0, 0),
-                        arrowprops=dict(arrowstyle="-|>", color=c, lw=0.6, alpha=0.5))
+            ax.annotate(
+                "",
+                xy=(0.9 * reach * zk[i], 0.9 * reach * zk[j]),
+                xytext=(0, 0),
+                arrowprops=dict(arrowstyle="-|>", color=c, lw=0.6, alpha=0.5),
+            )
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel(f"φ_{i}")
         ax.set_ylabel(f"φ_{j}")
@@ -114,8 +124,9 @@ def plot_phi(phi: np.ndarray, z: np.ndarray, path: Path, title: str = "") -> Non
     save_figure(fig, path)
 
 
-def write_trajectory_video(xy: np.ndarray, z: np.ndarray, path: Path, title: str = "", region=None,
-                           frames: int = 50, fps: int = 12) -> None:
+def write_trajectory_video(
+    xy: np.ndarray, z: np.ndarray, path: Path, title: str = "", region=None, frames: int = 50, fps: int = 12
+) -> None:
     """An animated GIF of the skills' (x, y) trajectories (skills, T+1, 2) drawn step by step."""
     import imageio.v3 as iio
 
@@ -155,7 +166,10 @@ def plot_orbit_errors(errors: dict[str, dict], path: Path, title: str = "") -> N
     the float64 floor 1e-17 so that they stay visible.
     """
     floor = 1e-17
-    panels = [("state_error", "sensitivity_state", "scaled state error"), ("xy_error", "sensitivity_xy", "(x, y) error")]
+    panels = [
+        ("state_error", "sensitivity_state", "scaled state error"),
+        ("xy_error", "sensitivity_xy", "(x, y) error"),
+    ]
     panels = [p for p in panels if any(f"{p[0]}_mean" in o for o in errors.values())]
     fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4), squeeze=False)
     for ax, (key, sens, ylabel) in zip(axes[0], panels):
@@ -166,11 +180,22 @@ def plot_orbit_errors(errors: dict[str, dict], path: Path, title: str = "") -> N
             mean = np.maximum(np.asarray(o[f"{key}_mean"], dtype=float), floor)
             (line,) = ax.plot(t, mean, label=label)
             if f"{key}_max" in o:
-                ax.fill_between(t, mean, np.maximum(np.asarray(o[f"{key}_max"], dtype=float), floor),
-                                color=line.get_color(), alpha=0.15)
+                ax.fill_between(
+                    t,
+                    mean,
+                    np.maximum(np.asarray(o[f"{key}_max"], dtype=float), floor),
+                    color=line.get_color(),
+                    alpha=0.15,
+                )
             if f"{sens}_mean" in o:
-                ax.plot(t, np.maximum(np.asarray(o[f"{sens}_mean"], dtype=float), floor), "--", color=line.get_color(),
-                        lw=0.8, label=f"{label}: s₀ + δ (chaos reference)")
+                ax.plot(
+                    t,
+                    np.maximum(np.asarray(o[f"{sens}_mean"], dtype=float), floor),
+                    "--",
+                    color=line.get_color(),
+                    lw=0.8,
+                    label=f"{label}: s₀ + δ (chaos reference)",
+                )
             if o.get("chaos_horizon") is not None and o["chaos_horizon"] < o["horizon"]:
                 ax.axvline(o["chaos_horizon"], color=line.get_color(), ls=":", lw=0.8)
         ax.set_yscale("log")

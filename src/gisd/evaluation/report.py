@@ -114,8 +114,9 @@ def group_runs(run_dirs, label: Callable[[Config], str] = run_label) -> dict[str
 
 
 # ------------------------------------------------------------------ curves
-def aggregate_curves(run_dirs, column: str = "coverage", label: Callable[[Config], str] = run_label
-                     ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+def aggregate_curves(
+    run_dirs, column: str = "coverage", label: Callable[[Config], str] = run_label
+) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Mean ± standard error over seeds of a metrics.csv column against env_steps, one curve per group.
 
     Seeds are compared at every env_steps value any of them logged, within the range all of them
@@ -149,8 +150,9 @@ def write_curves_csv(curves: dict, path: Path, column: str, seeds: dict[str, int
     w.writerow(["label", "env_steps", f"{column}_mean", f"{column}_se", "seeds"])
     for name, (x, mean, se) in curves.items():
         for i in range(len(x)):
-            w.writerow([name, int(x[i]), f"{mean[i]:.6g}", "" if se is None else f"{se[i]:.6g}",
-                        (seeds or {}).get(name, "")])
+            w.writerow(
+                [name, int(x[i]), f"{mean[i]:.6g}", "" if se is None else f"{se[i]:.6g}", (seeds or {}).get(name, "")]
+            )
     atomic_write_text(path, buf.getvalue())
 
 
@@ -194,7 +196,7 @@ def _named_run(folder: Path, by_path: dict) -> Path | None:
         cfg = json.loads((folder / "config.json").read_text())
     except (OSError, json.JSONDecodeError):
         return None
-    for value in (cfg.values() if isinstance(cfg, dict) else []):
+    for value in cfg.values() if isinstance(cfg, dict) else []:
         if isinstance(value, str):
             for base in (folder, Path.cwd()):
                 p = (base / value).resolve() if not Path(value).is_absolute() else Path(value).resolve()
@@ -225,8 +227,10 @@ def check_step_budgets(groups: dict[str, list[Path]], root: Path) -> None:
         reached = [b[2] for b in budgets]
         if len({b[1] for b in budgets}) > 1 or max(reached) - min(reached) > max(b[3] for b in budgets):
             named = ", ".join(f"{_relative(r, root)} (steps {s:,}, reached {x:,.0f})" for r, s, x, _ in budgets)
-            raise UserError(f"{label}: runs with different step budgets cannot be compared as seeds of one method: "
-                            f"{named}; report them from separate folders")
+            raise UserError(
+                f"{label}: runs with different step budgets cannot be compared as seeds of one method: "
+                f"{named}; report them from separate folders"
+            )
 
 
 # ------------------------------------------------------------------ reference coverages
@@ -254,10 +258,15 @@ def load_references(env: str, skills: int, cache: Path) -> tuple[dict[str, dict]
         cached = {}
     cached = cached if isinstance(cached, dict) else {}
     entry = cached.get(env)
-    source = (f"{REFERENCE_DRAWS} draws of {skills} trajectories each (gisd.evaluation.baselines.reference_coverage, "
-              f"cached in {REPORT_DIR}/{REFERENCES_FILE})")
-    if isinstance(entry, dict) and isinstance(entry.get("references"), dict) and all(
-            entry.get(k) == v for k, v in params.items()):
+    source = (
+        f"{REFERENCE_DRAWS} draws of {skills} trajectories each (gisd.evaluation.baselines.reference_coverage, "
+        f"cached in {REPORT_DIR}/{REFERENCES_FILE})"
+    )
+    if (
+        isinstance(entry, dict)
+        and isinstance(entry.get("references"), dict)
+        and all(entry.get(k) == v for k, v in params.items())
+    ):
         return entry["references"], source
     reference_coverage = _reference_coverage()
     if reference_coverage is None:
@@ -303,8 +312,16 @@ def seed_numbers(run: Path, auc_range: tuple[float, float] | None) -> SeedNumber
     x, y = metric_series(run, "coverage")
     frac, dead_ends = final_value(run, "coverage_frac"), final_value(run, "dead_ends")
     auc = st.area_under_curve(x, y, *auc_range) if auc_range is not None and len(x) > 1 else None
-    return SeedNumbers(run, read_config(run).seed, float(x[-1]) if len(x) else None, float(y[-1]) if len(y) else None,
-                       frac[1] if frac else None, auc, read_orbit(run), dead_ends[1] if dead_ends else None)
+    return SeedNumbers(
+        run,
+        read_config(run).seed,
+        float(x[-1]) if len(x) else None,
+        float(y[-1]) if len(y) else None,
+        frac[1] if frac else None,
+        auc,
+        read_orbit(run),
+        dead_ends[1] if dead_ends else None,
+    )
 
 
 def common_step_range(runs: list[Path]) -> tuple[float, float] | None:
@@ -354,10 +371,19 @@ def _mean_orbit(orbits: list[dict]) -> dict | None:
     if not orbits:
         return None
     h = min(len(o["steps"]) for o in orbits)
-    out = {"steps": orbits[0]["steps"][:h], "horizon": h - 1,
-           "chaos_horizon": min(o.get("chaos_horizon", h - 1) for o in orbits)}
-    for key in ("state_error_mean", "state_error_max", "sensitivity_state_mean", "xy_error_mean", "xy_error_max",
-                "sensitivity_xy_mean"):
+    out = {
+        "steps": orbits[0]["steps"][:h],
+        "horizon": h - 1,
+        "chaos_horizon": min(o.get("chaos_horizon", h - 1) for o in orbits),
+    }
+    for key in (
+        "state_error_mean",
+        "state_error_max",
+        "sensitivity_state_mean",
+        "xy_error_mean",
+        "xy_error_max",
+        "sensitivity_xy_mean",
+    ):
         if all(key in o for o in orbits):
             stack = np.array([o[key][:h] for o in orbits], dtype=float)
             out[key] = (stack.max(axis=0) if key.endswith("_max") else stack.mean(axis=0)).tolist()
@@ -366,26 +392,50 @@ def _mean_orbit(orbits: list[dict]) -> dict | None:
 
 def _coverage_table(numbers: dict[str, list[SeedNumbers]], refs: dict | None, auc_range) -> list[str]:
     span = f"{auc_range[0]:,.0f}–{auc_range[1]:,.0f} steps" if auc_range else "no common range"
-    head = ["method", "seeds", "env steps", "final coverage by seed (cells)", "mean [95 % CI]", "IQM [95 % CI]",
-            f"AUC (cells, {span}) [95 % CI]", "coverage (% of region) [95 % CI]"]
+    head = [
+        "method",
+        "seeds",
+        "env steps",
+        "final coverage by seed (cells)",
+        "mean [95 % CI]",
+        "IQM [95 % CI]",
+        f"AUC (cells, {span}) [95 % CI]",
+        "coverage (% of region) [95 % CI]",
+    ]
     dead_ends = any(n.dead_ends is not None for ns in numbers.values() for n in ns)
     head += ["dead ends reached [95 % CI]"] if dead_ends else []
     rows = []
     for name, ns in numbers.items():
         done = [n for n in ns if n.final is not None]
         steps = sorted({int(n.final_steps) for n in done})
-        rows.append([name, str(len(ns)), "/".join(f"{s:,}" for s in steps) or "–",
-                     ", ".join(f"s{n.seed}: {n.final:g}" for n in done) or "–",
-                     _estimate([n.final for n in done]), _estimate([n.final for n in done], "iqm"),
-                     _estimate([n.auc for n in ns]),
-                     _estimate([100 * n.frac for n in ns if n.frac is not None])]
-                    + ([_estimate([n.dead_ends for n in ns if n.dead_ends is not None])] if dead_ends else []))
+        rows.append(
+            [
+                name,
+                str(len(ns)),
+                "/".join(f"{s:,}" for s in steps) or "–",
+                ", ".join(f"s{n.seed}: {n.final:g}" for n in done) or "–",
+                _estimate([n.final for n in done]),
+                _estimate([n.final for n in done], "iqm"),
+                _estimate([n.auc for n in ns]),
+                _estimate([100 * n.frac for n in ns if n.frac is not None]),
+            ]
+            + ([_estimate([n.dead_ends for n in ns if n.dead_ends is not None])] if dead_ends else [])
+        )
     for key, ref in (refs or {}).items():
         frac = ref.get("frac_mean")
-        rows.append([f"*{REFERENCE_NAMES.get(key, key)} (reference)*", f"{REFERENCE_DRAWS} draws", "–", "–",
-                     f"{_num(ref['mean'])} ± {_num(ref.get('std', 0.0), 2)} (std over draws)", "–", "–",
-                     _num(100 * frac) if frac is not None else "–"]
-                    + ([_num(ref["dead_ends_mean"]) if ref.get("dead_ends_mean") is not None else "–"] if dead_ends else []))
+        rows.append(
+            [
+                f"*{REFERENCE_NAMES.get(key, key)} (reference)*",
+                f"{REFERENCE_DRAWS} draws",
+                "–",
+                "–",
+                f"{_num(ref['mean'])} ± {_num(ref.get('std', 0.0), 2)} (std over draws)",
+                "–",
+                "–",
+                _num(100 * frac) if frac is not None else "–",
+            ]
+            + ([_num(ref["dead_ends_mean"]) if ref.get("dead_ends_mean") is not None else "–"] if dead_ends else [])
+        )
     return _table(head, rows)
 
 
@@ -393,14 +443,18 @@ def _reach_table(numbers: dict[str, list[SeedNumbers]], levels: list[float], ref
     if not levels:
         return []
     line = float(((refs or {}).get("straight-line") or {}).get("mean") or 0.0)
-    head = ["method"] + [f"{lv:.4g} cells" + (f" ({lv / line:.3g}× straight-line)" if line > 0 else "")
-                         for lv in levels]
+    head = ["method"] + [
+        f"{lv:.4g} cells" + (f" ({lv / line:.3g}× straight-line)" if line > 0 else "") for lv in levels
+    ]
     rows = []
     for name, ns in numbers.items():
         series = [metric_series(n.run, "coverage") for n in ns]
         rows.append([name] + [_reach([st.steps_to_reach(x, y, lv) for x, y in series]) for lv in levels])
-    return (["Env steps to reach a coverage level: per seed the first evaluation at or above it; the median over "
-             "the seeds that reached it, and how many did.", ""] + _table(head, rows))
+    return [
+        "Env steps to reach a coverage level: per seed the first evaluation at or above it; the median over "
+        "the seeds that reached it, and how many did.",
+        "",
+    ] + _table(head, rows)
 
 
 def _orbit_cell(orbits: list[dict | None]) -> str:
@@ -415,50 +469,93 @@ def _orbit_cell(orbits: list[dict | None]) -> str:
 def _symmetry_table(numbers: dict[str, list[SeedNumbers]]) -> list[str]:
     if not any(n.orbit for ns in numbers.values() for n in ns):
         return []
-    head = ["method", "orbit error, z-indexed (scaled state) [95 % CI]",
-            "skill-set asymmetry: cells, 1 − IoU [95 % CI]", "skill-set asymmetry: trajectories, chamfer / extent [95 % CI]"]
+    head = [
+        "method",
+        "orbit error, z-indexed (scaled state) [95 % CI]",
+        "skill-set asymmetry: cells, 1 − IoU [95 % CI]",
+        "skill-set asymmetry: trajectories, chamfer / extent [95 % CI]",
+    ]
     rows = []
     for name, ns in numbers.items():
         orbits = [n.orbit for n in ns]
-        rows.append([name, _orbit_cell(orbits)] + [_estimate([(o or {}).get(k) for o in orbits], digits=2)
-                                                   for k in ("set_asymmetry_cells", "set_asymmetry_trajectories")])
-    return (["Symmetry. The orbit error compares the rollout of (g·s₀, g·z) with g·(rollout of (s₀, z)) for every "
-             "g ≠ e: it asks that skill g·z be g applied to skill z, which METRA's unindexed skills need not be even "
-             "when their set is symmetric. The skill-set asymmetry compares the evaluation trajectories with their image "
-             "under each g ≠ e, whichever skill is which: the Jaccard distance of the visited cells and the "
-             "nearest-trajectory (chamfer) distance over the trajectories' mean extent, both 0 for a set closed "
-             "under the group.", ""] + _table(head, rows))
+        rows.append(
+            [name, _orbit_cell(orbits)]
+            + [
+                _estimate([(o or {}).get(k) for o in orbits], digits=2)
+                for k in ("set_asymmetry_cells", "set_asymmetry_trajectories")
+            ]
+        )
+    return [
+        "Symmetry. The orbit error compares the rollout of (g·s₀, g·z) with g·(rollout of (s₀, z)) for every "
+        "g ≠ e: it asks that skill g·z be g applied to skill z, which METRA's unindexed skills need not be even "
+        "when their set is symmetric. The skill-set asymmetry compares the evaluation trajectories with their image "
+        "under each g ≠ e, whichever skill is which: the Jaccard distance of the visited cells and the "
+        "nearest-trajectory (chamfer) distance over the trajectories' mean extent, both 0 for a set closed "
+        "under the group.",
+        "",
+    ] + _table(head, rows)
 
 
-COMPARED = {"final coverage (cells)": lambda n: n.final, "AUC (cells)": lambda n: n.auc,
-            "dead ends reached": lambda n: n.dead_ends,
-            "skill-set asymmetry, cells": lambda n: (n.orbit or {}).get("set_asymmetry_cells"),
-            "skill-set asymmetry, trajectories": lambda n: (n.orbit or {}).get("set_asymmetry_trajectories")}
+COMPARED = {
+    "final coverage (cells)": lambda n: n.final,
+    "AUC (cells)": lambda n: n.auc,
+    "dead ends reached": lambda n: n.dead_ends,
+    "skill-set asymmetry, cells": lambda n: (n.orbit or {}).get("set_asymmetry_cells"),
+    "skill-set asymmetry, trajectories": lambda n: (n.orbit or {}).get("set_asymmetry_trajectories"),
+}
 """The measures on which each GISD method is tested against METRA."""
 
 
+def comparison_pairs(algos: dict[str, str]) -> list[tuple[str, str]]:
+    """(first, second) method pairs to test: every GISD method against METRA, then every pair of GISD methods
+    (Equivariant SAC first, where it is one of them: the variants are read against it)."""
+    metra = [m for m in algos if algos[m] == "metra"]
+    gisd = sorted(
+        (g for g in algos if algos[g] == "gisd"),
+        key=lambda g: (g != "gisd-equivariant" and not g.endswith(" gisd-equivariant"), g),
+    )
+    pairs = [(g, m) for g in gisd for m in metra]
+    pairs += [(b, a) for i, a in enumerate(gisd) for b in gisd[i + 1 :]]
+    return pairs
+
+
 def _comparison_table(numbers: dict[str, list[SeedNumbers]], algos: dict[str, str]) -> list[str]:
-    metra = [m for m in numbers if algos[m] == "metra"]
     rows = []
-    for g in (g for g in numbers if algos[g] == "gisd"):
-        for m in metra:
-            for measure, value in COMPARED.items():
-                a = [v for v in map(value, numbers[g]) if v is not None]
-                b = [v for v in map(value, numbers[m]) if v is not None]
-                if not a or not b:
-                    continue
-                enough = len(a) > 1 and len(b) > 1
-                rows.append([f"{g} vs {m}", measure, _num(np.mean(a) - np.mean(b)), f"{len(a)} vs {len(b)}",
-                             _num(st.permutation_p_value(a, b), 2) if enough else "– (needs ≥ 2 seeds each)",
-                             _num(st.smallest_p_value(len(a), len(b)), 2) if enough else "–"])
+    for first, second in comparison_pairs(algos):
+        for measure, value in COMPARED.items():
+            a = [v for v in map(value, numbers[first]) if v is not None]
+            b = [v for v in map(value, numbers[second]) if v is not None]
+            if not a or not b:
+                continue
+            enough = len(a) > 1 and len(b) > 1
+            rows.append(
+                [
+                    f"{first} vs {second}",
+                    measure,
+                    _num(np.mean(a) - np.mean(b)),
+                    f"{len(a)} vs {len(b)}",
+                    _num(st.permutation_p_value(a, b), 2) if enough else "– (needs ≥ 2 seeds each)",
+                    _num(st.smallest_p_value(len(a), len(b)), 2) if enough else "–",
+                ]
+            )
     if not rows:
         return []
-    head = ["comparison", "measure", "difference of means (GISD − METRA)", "seeds", "p (permutation test)",
-            "smallest attainable p"]
-    return (["GISD against METRA: two-sided permutation test of the difference of means over independent seeds "
-             "(scipy.stats.permutation_test; exact over every partition of the pooled seeds when they number at most "
-             f"{st.RESAMPLES:,}). With n and m seeds no p-value can fall below 2 / C(n + m, n), the last column.", ""]
-            + _table(head, rows))
+    head = [
+        "comparison (A vs B)",
+        "measure",
+        "difference of means (A − B)",
+        "seeds",
+        "p (permutation test)",
+        "smallest attainable p",
+    ]
+    return [
+        "Each GISD method against METRA, and the GISD methods against each other: two-sided permutation test of "
+        "the difference of means over independent seeds (scipy.stats.permutation_test; exact over every partition "
+        f"of the pooled seeds when they number at most {st.RESAMPLES:,}). With n and m seeds no p-value can fall "
+        "below 2 / C(n + m, n), the last column. Several comparisons are made, and no p-value is corrected for "
+        "that: read one below 0.05 among a dozen as a lead, not as a finding.",
+        "",
+    ] + _table(head, rows)
 
 
 def _downstream_table(numbers: dict[str, list[SeedNumbers]], downstream: dict) -> list[str]:
@@ -474,15 +571,18 @@ def _downstream_table(numbers: dict[str, list[SeedNumbers]], downstream: dict) -
             row.append(_estimate(vals) + (f", {len(vals)}/{len(ns)} seeds" if vals else ""))
         rows.append(row)
     return ["Downstream: the final return of each high-level run over the frozen skills.", ""] + _table(
-        ["method"] + [f"downstream return ({t}) [95 % CI]" for t in tasks], rows)
+        ["method"] + [f"downstream return ({t}) [95 % CI]" for t in tasks], rows
+    )
 
 
 def _curve_figures(env: str, groups: dict[str, list[Path]], refs: dict | None, figures: Path) -> list[str]:
     from gisd.evaluation import plots
 
     md, single = [], set()
-    for column, ylabel, ref_key in (("coverage", "coverage (cells)", "mean"),
-                                    ("coverage_frac", "coverage (fraction of region)", "frac_mean")):
+    for column, ylabel, ref_key in (
+        ("coverage", "coverage (cells)", "mean"),
+        ("coverage_frac", "coverage (fraction of region)", "frac_mean"),
+    ):
         curves = aggregate_curves([r for rs in groups.values() for r in rs], column)
         if not curves:
             continue
@@ -490,19 +590,33 @@ def _curve_figures(env: str, groups: dict[str, list[Path]], refs: dict | None, f
         single |= {k for k, n in seeds.items() if n == 1}
         # one seed has no spread to shade: its band would claim a precision it does not have
         curves = {k: (x, m, se if seeds[k] > 1 else None) for k, (x, m, se) in curves.items()}
-        lines = {REFERENCE_NAMES.get(k, k): float(r[ref_key]) for k, r in (refs or {}).items()
-                 if r.get(ref_key) is not None}
+        lines = {
+            REFERENCE_NAMES.get(k, k): float(r[ref_key]) for k, r in (refs or {}).items() if r.get(ref_key) is not None
+        }
         stem = f"{column}_{env}"
-        plots.plot_curves({k + (" (1 seed, no band)" if seeds[k] == 1 else ""): c for k, c in curves.items()},
-                          figures / f"{stem}.png", xlabel="env steps", ylabel=ylabel, references=lines,
-                          title=f"{env}: {ylabel}, mean ± SE over seeds")
+        plots.plot_curves(
+            {k + (" (1 seed, no band)" if seeds[k] == 1 else ""): c for k, c in curves.items()},
+            figures / f"{stem}.png",
+            xlabel="env steps",
+            ylabel=ylabel,
+            references=lines,
+            title=f"{env}: {ylabel}, mean ± SE over seeds",
+        )
         write_curves_csv(curves, figures / f"{stem}.csv", column, seeds)
-        md += [f"![{ylabel} on {env}]({REPORT_DIR}/{stem}.png)", "",
-               f"Data: [{REPORT_DIR}/{stem}.csv]({REPORT_DIR}/{stem}.csv)", ""]
+        md += [
+            f"![{ylabel} on {env}]({REPORT_DIR}/{stem}.png)",
+            "",
+            f"Data: [{REPORT_DIR}/{stem}.csv]({REPORT_DIR}/{stem}.csv)",
+            "",
+        ]
     if md:
-        md += ["Shaded: ± standard error over seeds (SE = std/√n)"
-               + "".join(f"; {k}: 1 seed: no interval, no band" for k in sorted(single))
-               + ("; dashed and dotted lines: the reference coverages" if refs else "") + ".", ""]
+        md += [
+            "Shaded: ± standard error over seeds (SE = std/√n)"
+            + "".join(f"; {k}: 1 seed: no interval, no band" for k in sorted(single))
+            + ("; dashed and dotted lines: the reference coverages" if refs else "")
+            + ".",
+            "",
+        ]
     return md
 
 
@@ -513,12 +627,17 @@ def _orbit_figure(env: str, groups: dict[str, list[Path]], figures: Path) -> lis
     mean_orbits = {k: v for k, v in mean_orbits.items() if v is not None}
     if not mean_orbits:
         return []
-    plots.plot_orbit_errors(mean_orbits, figures / f"orbit_{env}.png",
-                            title=f"{env}: skill orbit consistency, mean over seeds")
-    return [f"![orbit consistency on {env}]({REPORT_DIR}/orbit_{env}.png)", "",
-            "Orbit error: rollouts of (g·s₀, g·z) against g·(rollout of (s₀, z)), every g ≠ e, state scaled by "
-            "its spread, read at the last step before a 1e-10 perturbation of s₀ grows past 1e-3 (the chaos "
-            "horizon) or at the horizon; 0 up to rounding for an exactly equivariant policy.", ""]
+    plots.plot_orbit_errors(
+        mean_orbits, figures / f"orbit_{env}.png", title=f"{env}: skill orbit consistency, mean over seeds"
+    )
+    return [
+        f"![orbit consistency on {env}]({REPORT_DIR}/orbit_{env}.png)",
+        "",
+        "Orbit error: rollouts of (g·s₀, g·z) against g·(rollout of (s₀, z)), every g ≠ e, state scaled by "
+        "its spread, read at the last step before a 1e-10 perturbation of s₀ grows past 1e-3 (the chaos "
+        "horizon) or at the horizon; 0 up to rounding for an exactly equivariant policy.",
+        "",
+    ]
 
 
 def _skill_figures(groups: dict[str, list[Path]], root: Path, out: Path) -> list[str]:
@@ -534,20 +653,56 @@ def _seeds_csv(numbers: dict[str, list[SeedNumbers]], levels: list[float], root:
     """One row per run: the per-seed numbers behind every table, for analyses of one's own."""
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["method", "run", "seed", "env_steps", "coverage", "coverage_frac", "dead_ends", "auc", "orbit_error",
-                "set_asymmetry_cells", "set_asymmetry_trajectories"] + [f"steps_to_{lv:.4g}" for lv in levels])
+    w.writerow(
+        [
+            "method",
+            "run",
+            "seed",
+            "env_steps",
+            "coverage",
+            "coverage_frac",
+            "dead_ends",
+            "auc",
+            "orbit_error",
+            "set_asymmetry_cells",
+            "set_asymmetry_trajectories",
+        ]
+        + [f"steps_to_{lv:.4g}" for lv in levels]
+    )
     for name, ns in numbers.items():
         for n in ns:
             o = n.orbit or {}
             x, y = metric_series(n.run, "coverage")
-            w.writerow([name, _relative(n.run, root), n.seed] + ["" if v is None else v for v in (
-                n.final_steps, n.final, n.frac, n.dead_ends, n.auc, o.get("orbit_error"), o.get("set_asymmetry_cells"),
-                o.get("set_asymmetry_trajectories"), *(st.steps_to_reach(x, y, lv) for lv in levels))])
+            w.writerow(
+                [name, _relative(n.run, root), n.seed]
+                + [
+                    "" if v is None else v
+                    for v in (
+                        n.final_steps,
+                        n.final,
+                        n.frac,
+                        n.dead_ends,
+                        n.auc,
+                        o.get("orbit_error"),
+                        o.get("set_asymmetry_cells"),
+                        o.get("set_asymmetry_trajectories"),
+                        *(st.steps_to_reach(x, y, lv) for lv in levels),
+                    )
+                ]
+            )
     atomic_write_text(path, buf.getvalue())
 
 
-def _env_section(env: str, env_runs: list[Path], *, root: Path, out: Path, levels: list[float] | None,
-                 references: bool, downstream: dict) -> list[str]:
+def _env_section(
+    env: str,
+    env_runs: list[Path],
+    *,
+    root: Path,
+    out: Path,
+    levels: list[float] | None,
+    references: bool,
+    downstream: dict,
+) -> list[str]:
     figures = out / REPORT_DIR
     groups = {name: sorted(rs, key=lambda r: read_config(r).seed) for name, rs in group_runs(env_runs).items()}
     algos = {name: read_config(rs[0]).algo for name, rs in groups.items()}
@@ -558,11 +713,22 @@ def _env_section(env: str, env_runs: list[Path], *, root: Path, out: Path, level
         skills = Counter(read_config(r).eval_skills for r in env_runs).most_common(1)[0][0]
         refs, source = load_references(env, skills, figures / REFERENCES_FILE)
         if refs:
-            source = "Reference coverages: " + "; ".join(
-                f"{REFERENCE_NAMES.get(k, k)} {_num(r['mean'])} ± {_num(r.get('std', 0.0), 2)} cells"
-                for k, r in refs.items()) + f", mean ± std over {source}."
-    best = max((np.mean([n.final for n in ns if n.final is not None]) for ns in numbers.values()
-                if any(n.final is not None for n in ns)), default=math.nan)
+            source = (
+                "Reference coverages: "
+                + "; ".join(
+                    f"{REFERENCE_NAMES.get(k, k)} {_num(r['mean'])} ± {_num(r.get('std', 0.0), 2)} cells"
+                    for k, r in refs.items()
+                )
+                + f", mean ± std over {source}."
+            )
+    best = max(
+        (
+            np.mean([n.final for n in ns if n.final is not None])
+            for ns in numbers.values()
+            if any(n.final is not None for n in ns)
+        ),
+        default=math.nan,
+    )
     env_levels = levels if levels else default_levels(refs, best)
     _seeds_csv(numbers, env_levels, root, figures / f"seeds_{env}.csv")
     md = [f"## {env}", "", source, ""]
@@ -577,8 +743,15 @@ def _env_section(env: str, env_runs: list[Path], *, root: Path, out: Path, level
     return md + _skill_figures(groups, root, out)
 
 
-def write_report(root, *, out=None, levels: list[float] | None = None, evaluate: bool = False, skills: int = 48,
-                 references: bool = True) -> Path:
+def write_report(
+    root,
+    *,
+    out=None,
+    levels: list[float] | None = None,
+    evaluate: bool = False,
+    skills: int = 48,
+    references: bool = True,
+) -> Path:
     """Write OUT/report.md (with OUT/report/*.png, *.csv; OUT defaults to ROOT) comparing every run folder under ROOT.
 
     :param levels: coverage levels (cells) for the "env steps to reach" table; default `LEVEL_MULTIPLES` × the
@@ -618,19 +791,27 @@ def write_report(root, *, out=None, levels: list[float] | None = None, evaluate:
     for run in runs:
         by_env[read_config(run).env].append(run)
 
-    md = [f"# Skill discovery report: {root}", "",
-          f"{len(runs)} run(s). Coverage as METRA counts it (distinct 1×1 (x, y) cells visited by the evaluation "
-          "trajectories, deterministic actions, z uniform on the sphere) and as GISD reports it (fraction of the cells "
-          "of the environment's coverage region), from the last evaluation in each run's metrics.csv. Intervals are "
-          f"{100 * st.CONFIDENCE:g} % percentile-bootstrap intervals over seeds ({st.RESAMPLES:,} resamples, "
-          "scipy.stats.bootstrap) of the mean and of the interquartile mean (IQM, the mean of the middle 50 % of the "
-          "seeds, scipy.stats.trim_mean(x, 0.25); below 4 seeds it trims nothing and equals the mean); AUC is the area under a run's coverage curve over env steps divided by the step range, so it reads "
-          "in cells.", ""]
+    md = [
+        f"# Skill discovery report: {root}",
+        "",
+        f"{len(runs)} run(s). Coverage as METRA counts it (distinct 1×1 (x, y) cells visited by the evaluation "
+        "trajectories, deterministic actions, z uniform on the sphere) and as GISD reports it (fraction of the cells "
+        "of the environment's coverage region), from the last evaluation in each run's metrics.csv. Intervals are "
+        f"{100 * st.CONFIDENCE:g} % percentile-bootstrap intervals over seeds ({st.RESAMPLES:,} resamples, "
+        "scipy.stats.bootstrap) of the mean and of the interquartile mean (IQM, the mean of the middle 50 % of the "
+        "seeds, scipy.stats.trim_mean(x, 0.25); below 4 seeds it trims nothing and equals the mean); AUC is "
+        "the area under a run's coverage curve over env steps divided by the step range, so it reads "
+        "in cells.",
+        "",
+    ]
     for env, env_runs in sorted(by_env.items()):
-        md += _env_section(env, env_runs, root=root, out=out, levels=levels, references=references,
-                           downstream=downstream)
+        md += _env_section(
+            env, env_runs, root=root, out=out, levels=levels, references=references, downstream=downstream
+        )
     md += _unowned_downstream(downstream, runs, root)
-    md += ["## Runs", ""] + [f"- {_relative(r, root)}: {run_label(read_config(r))}, seed {read_config(r).seed}" for r in runs]
+    md += ["## Runs", ""] + [
+        f"- {_relative(r, root)}: {run_label(read_config(r))}, seed {read_config(r).seed}" for r in runs
+    ]
     path = out / "report.md"
     atomic_write_text(path, "\n".join(md) + "\n")
     return path

@@ -80,16 +80,25 @@ def set_asymmetry(xy: np.ndarray, xy_rep: Representation, cell: float = 1.0) -> 
     xy = np.asarray(xy, dtype=np.float64)
     if xy.ndim != 3 or xy.shape[-1] != 2:
         raise ValueError(f"xy must be trajectories (skills, T+1, 2), got shape {xy.shape}")
-    by_element = {repr(g): {"cells": cell_set_asymmetry(xy, xy_rep, g, cell),
-                            "trajectories": trajectory_set_asymmetry(xy, xy_rep, g)}
-                  for g in xy_rep.group.elements[1:]}  # elements[0] is the identity
+    by_element = {
+        repr(g): {
+            "cells": cell_set_asymmetry(xy, xy_rep, g, cell),
+            "trajectories": trajectory_set_asymmetry(xy, xy_rep, g),
+        }
+        for g in xy_rep.group.elements[1:]
+    }  # elements[0] is the identity
     if not by_element:
-        return {"set_asymmetry_cells": 0.0, "set_asymmetry_trajectories": 0.0, "set_asymmetry_by_element": {},
-                "set_skills": len(xy)}
+        return {
+            "set_asymmetry_cells": 0.0,
+            "set_asymmetry_trajectories": 0.0,
+            "set_asymmetry_by_element": {},
+            "set_skills": len(xy),
+        }
     return {
         "set_asymmetry_cells": float(np.mean([v["cells"] for v in by_element.values()])),
         "set_asymmetry_trajectories": float(np.mean([v["trajectories"] for v in by_element.values()])),
-        "set_asymmetry_by_element": by_element, "set_skills": len(xy),
+        "set_asymmetry_by_element": by_element,
+        "set_skills": len(xy),
     }
 
 

@@ -40,8 +40,9 @@ def iqm(values, axis: int = -1):
     return stats.trim_mean(values, 0.25, axis=axis)
 
 
-def bootstrap_interval(values, statistic: Callable = mean, *, confidence: float = CONFIDENCE,
-                       resamples: int = RESAMPLES, seed: int = 0) -> tuple[float, float] | None:
+def bootstrap_interval(
+    values, statistic: Callable = mean, *, confidence: float = CONFIDENCE, resamples: int = RESAMPLES, seed: int = 0
+) -> tuple[float, float] | None:
     """The percentile-bootstrap interval of `statistic` over seeds (scipy.stats.bootstrap); None for < 2 values.
 
     The percentile method, as rliable uses, rather than scipy's default BCa: BCa's jackknife acceleration is
@@ -53,8 +54,15 @@ def bootstrap_interval(values, statistic: Callable = mean, *, confidence: float 
     v = np.asarray(values, dtype=np.float64).ravel()
     if v.size < 2:
         return None
-    res = stats.bootstrap((v,), statistic, n_resamples=resamples, vectorized=True, confidence_level=confidence,
-                          method="percentile", **{_SEED_ARG: np.random.default_rng(seed)})
+    res = stats.bootstrap(
+        (v,),
+        statistic,
+        n_resamples=resamples,
+        vectorized=True,
+        confidence_level=confidence,
+        method="percentile",
+        **{_SEED_ARG: np.random.default_rng(seed)},
+    )
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
@@ -73,9 +81,15 @@ def permutation_p_value(a, b, *, resamples: int = RESAMPLES, seed: int = 0) -> f
     a, b = (np.asarray(x, dtype=np.float64).ravel() for x in (a, b))
     if a.size < 2 or b.size < 2:
         raise ValueError(f"a permutation test needs at least 2 values per sample, got {a.size} and {b.size}")
-    res = stats.permutation_test((a, b), _difference_of_means, permutation_type="independent", vectorized=True,
-                                 alternative="two-sided", n_resamples=resamples,
-                                 **{_SEED_ARG: np.random.default_rng(seed)})
+    res = stats.permutation_test(
+        (a, b),
+        _difference_of_means,
+        permutation_type="independent",
+        vectorized=True,
+        alternative="two-sided",
+        n_resamples=resamples,
+        **{_SEED_ARG: np.random.default_rng(seed)},
+    )
     return float(res.pvalue)
 
 
@@ -142,5 +156,10 @@ def summarise(values, seed: int = 0) -> Summary | None:
     v = np.asarray(values, dtype=np.float64).ravel()
     if v.size == 0:
         return None
-    return Summary(tuple(v.tolist()), float(v.mean()), bootstrap_interval(v, mean, seed=seed), float(iqm(v)),
-                   bootstrap_interval(v, iqm, seed=seed))
+    return Summary(
+        tuple(v.tolist()),
+        float(v.mean()),
+        bootstrap_interval(v, mean, seed=seed),
+        float(iqm(v)),
+        bootstrap_interval(v, iqm, seed=seed),
+    )

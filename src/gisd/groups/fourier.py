@@ -35,7 +35,9 @@ def inverse_fourier_transform(coeffs: dict[Irrep, torch.Tensor], group: PlanarGr
     """The Peter–Weyl expansion f(g) = Σ_ρ (√d_ρ / c_ρ) Tr(ρ(g)ᵀ f̂(ρ)); returns (..., |G|)."""
     missing = [r.name for r in group.irreps() if r not in coeffs]
     if missing:
-        raise ValueError(f"inverse Fourier transform on {group.name} needs coefficients for every irrep; missing {missing}")
+        raise ValueError(
+            f"inverse Fourier transform on {group.name} needs coefficients for every irrep; missing {missing}"
+        )
     total = None
     for rho in group.irreps():
         c = coeffs[rho]

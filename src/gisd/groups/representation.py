@@ -41,7 +41,9 @@ def _generator_list(group: PlanarGroup, per_generator, what: str) -> list:
     if isinstance(per_generator, Mapping):
         unknown = [g for g in per_generator if g not in group.generators]
         if unknown:
-            raise ValueError(f"{what}: {unknown!r} are not generators of {group.name} (generators: {list(group.generators)!r})")
+            raise ValueError(
+                f"{what}: {unknown!r} are not generators of {group.name} (generators: {list(group.generators)!r})"
+            )
         missing = [g for g in group.generators if g not in per_generator]
         if missing:
             raise ValueError(f"{what}: no value for generator(s) {missing!r} of {group.name}")
@@ -84,7 +86,9 @@ class Representation:
             perms = np.asarray(perms, dtype=np.int64)
             signs = np.ones(perms.shape, dtype=np.float64) if signs is None else np.asarray(signs, dtype=np.float64)
             if perms.shape != signs.shape or perms.ndim != 2 or perms.shape[0] != group.order:
-                raise ValueError(f"{name}: perms and signs must both have shape (|G|={group.order}, n); got {perms.shape} and {signs.shape}")
+                raise ValueError(
+                    f"{name}: perms and signs must both have shape (|G|={group.order}, n); got {perms.shape} and {signs.shape}"
+                )
             self.size = perms.shape[1]
             self._perms, self._signs, self._matrices = perms, signs, None
         else:
@@ -118,7 +122,9 @@ class Representation:
         return cls(group, out, name=name)
 
     @classmethod
-    def from_function(cls, group: PlanarGroup, fn: Callable[[GroupElement], np.ndarray], name: str = "rep") -> "Representation":
+    def from_function(
+        cls, group: PlanarGroup, fn: Callable[[GroupElement], np.ndarray], name: str = "rep"
+    ) -> "Representation":
         return cls(group, np.stack([np.asarray(fn(g), dtype=np.float64) for g in group.elements]), name=name)
 
     def _validate(self) -> None:
@@ -127,7 +133,9 @@ class Representation:
             for g in G.elements:
                 p = self._perms[g.index]
                 if sorted(p.tolist()) != list(range(self.size)):
-                    raise ValueError(f"{self.name}: the map for {g!r} is not a permutation of 0..{self.size - 1}: {p.tolist()}")
+                    raise ValueError(
+                        f"{self.name}: the map for {g!r} is not a permutation of 0..{self.size - 1}: {p.tolist()}"
+                    )
                 if not np.all(np.abs(self._signs[g.index]) == 1):
                     raise ValueError(f"{self.name}: signs for {g!r} must be ±1, got {self._signs[g.index].tolist()}")
         else:
@@ -198,7 +206,9 @@ class Representation:
         """ρ(g) applied to the last axis of x (numpy arrays)."""
         x = np.asarray(x)
         if x.shape[-1] != self.size:
-            raise ValueError(f"{self.name} acts on vectors of size {self.size}, got an array whose last axis is {x.shape[-1]}")
+            raise ValueError(
+                f"{self.name} acts on vectors of size {self.size}, got an array whose last axis is {x.shape[-1]}"
+            )
         if self._perms is not None:
             p, s = self.signed_permutation(g)
             out = np.empty_like(x, dtype=np.result_type(x, np.float64) if x.dtype.kind != "f" else x.dtype)
@@ -210,7 +220,9 @@ class Representation:
         """|ρ|: the same permutation without the signs (how a log-std moves with a signed-permutation action)."""
         if self._perms is None:
             raise ValueError(f"|ρ| is defined only for signed-permutation representations; {self.name} is not one")
-        return Representation(self.group, perms=self._perms, signs=np.ones_like(self._signs), name=f"|{self.name}|", _checked=True)
+        return Representation(
+            self.group, perms=self._perms, signs=np.ones_like(self._signs), name=f"|{self.name}|", _checked=True
+        )
 
     # ---------------------------------------------------------------- algebra
     def __add__(self, other: "Representation") -> "Representation":
@@ -280,7 +292,11 @@ class Irrep(Representation):
         return self.size
 
     def __eq__(self, other: object) -> bool:
-        return isinstance(other, Irrep) and (self.group, self.frequency, self.kind) == (other.group, other.frequency, other.kind)
+        return isinstance(other, Irrep) and (self.group, self.frequency, self.kind) == (
+            other.group,
+            other.frequency,
+            other.kind,
+        )
 
     def __hash__(self) -> int:
         return hash((self.group, self.frequency, self.kind))
@@ -342,7 +358,9 @@ def direct_sum(reps: Sequence[Representation], name: str | None = None) -> Repre
     group = reps[0].group
     for r in reps:
         if r.group != group:
-            raise ValueError(f"cannot add representations of different groups: {group.name} and {r.group.name} ({r.name})")
+            raise ValueError(
+                f"cannot add representations of different groups: {group.name} and {r.group.name} ({r.name})"
+            )
     name = name or " ⊕ ".join(_collapse([r.name for r in reps]))
     parts = tuple(p for r in reps for p in (r._parts or (r,)))
     if all(r.is_signed_permutation for r in reps):
@@ -384,7 +402,8 @@ def regular_representation(group: PlanarGroup) -> Representation:
 
 def signed_permutation_representation(
     group: PlanarGroup,
-    generators: Mapping[GroupElement, tuple[Sequence[int], Sequence[float]]] | Sequence[tuple[Sequence[int], Sequence[float]]],
+    generators: Mapping[GroupElement, tuple[Sequence[int], Sequence[float]]]
+    | Sequence[tuple[Sequence[int], Sequence[float]]],
     name: str = "signed_perm",
 ) -> Representation:
     """A representation given, for each generator, by (perm, signs): ρ(gen) e_j = signs[j] e_{perm[j]}.
@@ -397,7 +416,9 @@ def signed_permutation_representation(
     for gen, (perm, signs) in zip(group.generators, pairs):
         perm, signs = list(perm), list(signs)
         if len(perm) != len(signs):
-            raise ValueError(f"{name}: generator {gen!r} has a permutation of length {len(perm)} but {len(signs)} signs")
+            raise ValueError(
+                f"{name}: generator {gen!r} has a permutation of length {len(perm)} but {len(signs)} signs"
+            )
         if sorted(perm) != list(range(len(perm))):
             raise ValueError(f"{name}: for generator {gen!r}, {perm} is not a permutation of 0..{len(perm) - 1}")
         if any(s not in (1, -1) for s in signs):

@@ -13,7 +13,8 @@ class AssembledModule(nn.Module):
 
     Every pass reuses the last assembly while every parameter's version counter, storage, dtype and
     device are unchanged; a pass that needs a parameter gradient (grad mode on and a parameter requiring
-    grad) gets it through `reattach` where the layer has one (`can_reattach`), else assembles afresh. Optimizer steps, `load_state_dict`, `.to()`
+    grad) gets it through `reattach` where the layer has one (`can_reattach`), else assembles afresh.
+    Optimizer steps, `load_state_dict`, `.to()`
     and in-place updates under `torch.no_grad()` (e.g. `target.lerp_(online, tau)`) bump the version
     and so invalidate the cache; writes through `.data` do not, nor do fused optimiser kernels (torch's
     `Adam(fused=True)`): call `clear_cache()` after them, or bump the versions with

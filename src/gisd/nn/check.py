@@ -17,7 +17,9 @@ Action = Representation | Callable[[GroupElement, torch.Tensor], torch.Tensor] |
 def act(rep: Representation, g: GroupElement, x: torch.Tensor) -> torch.Tensor:
     """ρ(g) x on the last axis of a torch tensor (a gather for signed permutations, a matmul otherwise)."""
     if x.shape[-1] != rep.size:
-        raise ValueError(f"{rep.name} acts on vectors of size {rep.size}, got a tensor whose last axis is {x.shape[-1]}")
+        raise ValueError(
+            f"{rep.name} acts on vectors of size {rep.size}, got a tensor whose last axis is {x.shape[-1]}"
+        )
     if rep.is_signed_permutation:
         perm, signs = rep.signed_permutation(g)
         # (ρ(g)x)[perm[j]] = signs[j] x[j]  ⇔  (ρ(g)x)[i] = signs[inv[i]] x[inv[i]]
@@ -67,7 +69,9 @@ def equivariance_error(
         y = _as_tuple(module(x))
         actions = _as_tuple(rep_out)
         if len(actions) != len(y):
-            raise ValueError(f"equivariance_error: the module returns {len(y)} output(s) but rep_out describes {len(actions)}")
+            raise ValueError(
+                f"equivariance_error: the module returns {len(y)} output(s) but rep_out describes {len(actions)}"
+            )
         scale = max(float(t.abs().max()) for t in y) if relative else 1.0
         worst = 0.0
         for g in elements:

@@ -32,7 +32,9 @@ def _as_images(x: torch.Tensor, shape: tuple[int, int, int], who: str) -> tuple[
     elif x.shape[-1] == shape[0] * shape[1] * shape[2]:
         lead = x.shape[:-1]
     else:
-        raise ValueError(f"{who} expects images of shape (..., {', '.join(map(str, shape))}) or flat vectors of that size, got {tuple(x.shape)}")
+        raise ValueError(
+            f"{who} expects images of shape (..., {', '.join(map(str, shape))}) or flat vectors of that size, got {tuple(x.shape)}"
+        )
     return x.reshape(-1, *shape).float() / 255.0 - 0.5, lead
 
 
@@ -84,7 +86,15 @@ class FlipEquivariantConv2d(AssembledModule):
     :param out_fields: regular output fields; the layer has 2·out_fields output channels.
     """
 
-    def __init__(self, in_fields: int, out_fields: int, kernel_size: int, stride: int = 1, padding: int = 0, trivial_input: bool = False):
+    def __init__(
+        self,
+        in_fields: int,
+        out_fields: int,
+        kernel_size: int,
+        stride: int = 1,
+        padding: int = 0,
+        trivial_input: bool = False,
+    ):
         super().__init__()
         self.in_fields, self.out_fields, self.trivial_input = in_fields, out_fields, trivial_input
         self.stride, self.padding = stride, padding
@@ -142,7 +152,9 @@ class FlipEquivariantCNN(nn.Module):
         super().__init__()
         odd = [c for c in channels if c % 2]
         if odd:
-            raise ValueError(f"FlipEquivariantCNN: channels {list(channels)} must be even (regular C2 fields are pairs); odd: {odd}")
+            raise ValueError(
+                f"FlipEquivariantCNN: channels {list(channels)} must be even (regular C2 fields are pairs); odd: {odd}"
+            )
         self.group = DihedralGroup(1)
         self.image_shape = (in_channels, image_size, image_size)
         self.crop = crop
@@ -154,7 +166,10 @@ class FlipEquivariantCNN(nn.Module):
                     f"divisible by stride {stride}, which breaks flip equivariance; change crop, padding or image_size"
                 )
             in_fields = in_channels if fields is None else fields
-            layers += [FlipEquivariantConv2d(in_fields, out // 2, kernel_size, stride, padding, trivial_input=fields is None), activation()]
+            layers += [
+                FlipEquivariantConv2d(in_fields, out // 2, kernel_size, stride, padding, trivial_input=fields is None),
+                activation(),
+            ]
             fields, size = out // 2, _out_size(size, kernel_size, stride, padding)
         self.convs = nn.Sequential(*layers)
         self.fields, self.out_size = fields, size

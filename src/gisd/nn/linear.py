@@ -212,8 +212,16 @@ class EquivariantLinear(AssembledModule):
     :param members: E independent layers in one (`gisd.nn.members`): θ is (E, n_params), W (E, out, in).
     """
 
-    def __init__(self, rep_in: Representation, rep_out: Representation, bias: bool = True, full_precision: bool = False,
-                 init: str = "torch", relu_input: bool = False, members: int = 1):
+    def __init__(
+        self,
+        rep_in: Representation,
+        rep_out: Representation,
+        bias: bool = True,
+        full_precision: bool = False,
+        init: str = "torch",
+        relu_input: bool = False,
+        members: int = 1,
+    ):
         super().__init__()
         self.members = members
         if init not in INITS:
@@ -233,7 +241,9 @@ class EquivariantLinear(AssembledModule):
             out_perms, out_signs = _perms_and_signs(rep_out)
             index, sign, n_params = _pair_orbits(out_perms, out_signs, *_perms_and_signs(rep_in))
             q_out = q_in = None
-            b_index, b_sign, n_bias = _pair_orbits(out_perms, out_signs, np.zeros((G.order, 1), np.int64), np.ones((G.order, 1)))
+            b_index, b_sign, n_bias = _pair_orbits(
+                out_perms, out_signs, np.zeros((G.order, 1), np.int64), np.ones((G.order, 1))
+            )
         else:
             irreps_out, Q_out = rep_out.decompose()
             irreps_in, Q_in = rep_in.decompose()
@@ -251,14 +261,26 @@ class EquivariantLinear(AssembledModule):
         self.register_buffer("_index", torch.as_tensor(index.reshape(-1), dtype=torch.int32), persistent=False)
         table, member_sign = _orbit_members(index, sign, n_params)
         self.register_buffer("_members", torch.as_tensor(table, dtype=torch.int32), persistent=False)
-        self.register_buffer("_member_sign", None if member_sign is None else torch.as_tensor(member_sign, dtype=torch.float32), persistent=False)
+        self.register_buffer(
+            "_member_sign",
+            None if member_sign is None else torch.as_tensor(member_sign, dtype=torch.float32),
+            persistent=False,
+        )
         # a permutation-only commutant (regular → regular) needs no sign multiply
         all_plus = bool(np.all(sign == 1))
-        self.register_buffer("_sign", None if all_plus else torch.as_tensor(sign.reshape(-1), dtype=torch.float32), persistent=False)
-        self.register_buffer("_q_out", None if q_out is None else torch.as_tensor(q_out, dtype=torch.float32), persistent=False)
-        self.register_buffer("_q_in", None if q_in is None else torch.as_tensor(q_in, dtype=torch.float32), persistent=False)
+        self.register_buffer(
+            "_sign", None if all_plus else torch.as_tensor(sign.reshape(-1), dtype=torch.float32), persistent=False
+        )
+        self.register_buffer(
+            "_q_out", None if q_out is None else torch.as_tensor(q_out, dtype=torch.float32), persistent=False
+        )
+        self.register_buffer(
+            "_q_in", None if q_in is None else torch.as_tensor(q_in, dtype=torch.float32), persistent=False
+        )
         self._middle_shape = index.shape
-        self._scales = torch.as_tensor(_row_scales(index, sign, n_params, relu_input and init != "torch"), dtype=torch.float32)
+        self._scales = torch.as_tensor(
+            _row_scales(index, sign, n_params, relu_input and init != "torch"), dtype=torch.float32
+        )
 
         self.beta = nn.Parameter(torch.empty(self.members, n_bias)) if bias and n_bias else None
         if self.beta is not None and self.signed_permutation:
@@ -278,7 +300,11 @@ class EquivariantLinear(AssembledModule):
                     self.theta[e].copy_((torch.rand(self.n_params) * 2 - 1) * self._scales)
                 else:
                     std = self._scales * np.sqrt(2.0 * n_in / (n_in + n_out))
-                    draw = torch.randn(self.n_params) if self.init == "xavier_normal" else (torch.rand(self.n_params) * 2 - 1) * np.sqrt(3.0)
+                    draw = (
+                        torch.randn(self.n_params)
+                        if self.init == "xavier_normal"
+                        else (torch.rand(self.n_params) * 2 - 1) * np.sqrt(3.0)
+                    )
                     self.theta[e].copy_(draw * std)
                 if self.beta is not None:
                     if self.init == "torch":
@@ -291,7 +317,9 @@ class EquivariantLinear(AssembledModule):
         """(W, b) freshly built from (theta, beta), differentiable: W = Q_out (S ⊙ θ[I]) Q_inᵀ, (E, out, in)."""
         E = self.theta.shape[0]
         if self.n_params:
-            W = _OrbitGather.apply(self.theta, self._index, self._sign, self._members, self._member_sign).view(E, *self._middle_shape)
+            W = _OrbitGather.apply(self.theta, self._index, self._sign, self._members, self._member_sign).view(
+                E, *self._middle_shape
+            )
             if self._q_out is not None:
                 W = self._q_out.to(W.dtype) @ W @ self._q_in.to(W.dtype).T
         else:

@@ -20,6 +20,9 @@ from torch.nn import functional as F
 
 from gisd.nn.precision import no_autocast
 
+FEW_ROWS = 64
+"""Below this many rows per member, a layer of members computes member by member (see `member_linear`)."""
+
 
 def member_linear(x: torch.Tensor, W: torch.Tensor, b: torch.Tensor | None) -> torch.Tensor:
     """y[e] = x[e] W[e]ᵀ + b[e] for W (E, out, in); x is (E, B, in), or (B, in) shared by all members."""
@@ -30,9 +33,10 @@ def member_linear(x: torch.Tensor, W: torch.Tensor, b: torch.Tensor | None) -> t
         x = x.expand(E, *x.shape)
     if x.shape[0] != E:
         raise ValueError(f"an input of {x.shape[0]} members for a layer of {E}")
-    if W.shape[1] == 1:
-        # a single output (a critic's value) is a matrix-vector product, which BLAS sums in another order than
-        # a batched matrix product: one small product per member keeps each member bit for bit the layer alone
+    if W.shape[1] == 1 or x.shape[1] < FEW_ROWS:
+        # A single output (a critic's value) is a matrix-vector product, and a few rows (acting on a handful of
+        # environments) a small one, which BLAS sums in another order than a batched matrix product: one
+        # product per member keeps each member bit for bit the layer alone
         # (unbind, not indexing: the backward of E selects would fill E zero tensors of the whole input)
         bs = b.unbind(0) if b is not None else [None] * E
         return torch.stack([F.linear(xe, We, be) for xe, We, be in zip(x.unbind(0), W.unbind(0), bs)])
@@ -48,7 +52,9 @@ class MemberLinear(nn.Module):
         layers, see `gisd.nn.precision`).
     """
 
-    def __init__(self, in_features: int, out_features: int, bias: bool = True, members: int = 1, full_precision: bool = False):
+    def __init__(
+        self, in_features: int, out_features: int, bias: bool = True, members: int = 1, full_precision: bool = False
+    ):
         super().__init__()
         self.in_features, self.out_features, self.members = in_features, out_features, members
         self.full_precision = full_precision
@@ -67,7 +73,9 @@ class MemberLinear(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.shape[-1] != self.in_features:
-            raise ValueError(f"MemberLinear expects inputs of size {self.in_features}, got a last axis of {x.shape[-1]}")
+            raise ValueError(
+                f"MemberLinear expects inputs of size {self.in_features}, got a last axis of {x.shape[-1]}"
+            )
         if self.full_precision and torch.is_autocast_enabled(x.device.type):
             with no_autocast(x.device.type):
                 return member_linear(x.to(self.weight.dtype), self.weight, self.bias)
@@ -116,7 +124,11 @@ def stack_members(modules: list[nn.Module]) -> nn.Module:
     with torch.no_grad():
         for name in names:
             owner, attr = _owner(out, name)
-            setattr(owner, attr, nn.Parameter(torch.cat([p[name] for p in params]), requires_grad=params[0][name].requires_grad))
+            setattr(
+                owner,
+                attr,
+                nn.Parameter(torch.cat([p[name] for p in params]), requires_grad=params[0][name].requires_grad),
+            )
     for m in out.modules():
         if hasattr(m, "members") and isinstance(m.members, int):
             m.members = m.members * len(modules)
@@ -134,7 +146,7 @@ def unstack_members(module: nn.Module) -> list[nn.Module]:
         with torch.no_grad():
             for name, p in module.named_parameters():
                 owner, attr = _owner(one, name)
-                setattr(owner, attr, nn.Parameter(p[e:e + 1].clone(), requires_grad=p.requires_grad))
+                setattr(owner, attr, nn.Parameter(p[e : e + 1].clone(), requires_grad=p.requires_grad))
         for m in one.modules():
             if hasattr(m, "members") and isinstance(m.members, int):
                 m.members = 1

@@ -20,11 +20,15 @@ from gisd.nn.members import MemberLinear, init_linear
 Hidden = Sequence["int | Representation"]
 
 
-def hidden_representation(group: PlanarGroup, width: "int | Representation", activation: Callable[[], nn.Module]) -> Representation:
+def hidden_representation(
+    group: PlanarGroup, width: "int | Representation", activation: Callable[[], nn.Module]
+) -> Representation:
     """The representation of a hidden layer: `width` regular fields' worth, or a given permutation rep."""
     if isinstance(width, Representation):
         if width.group != group:
-            raise ValueError(f"hidden representation {width.name} belongs to {width.group.name}, the network to {group.name}")
+            raise ValueError(
+                f"hidden representation {width.name} belongs to {width.group.name}, the network to {group.name}"
+            )
         if not width.is_permutation:
             raise ValueError(
                 f"hidden representation {width.name} is not a permutation representation: the pointwise "
@@ -39,15 +43,19 @@ def hidden_representation(group: PlanarGroup, width: "int | Representation", act
     return regular_representation(group) * (width // group.order)
 
 
-def equivariant_trunk(rep_in: Representation, hidden: Hidden, activation, init: str,
-                      members: int = 1) -> tuple[list[nn.Module], Representation]:
+def equivariant_trunk(
+    rep_in: Representation, hidden: Hidden, activation, init: str, members: int = 1
+) -> tuple[list[nn.Module], Representation]:
     # the input layer computes in float32 also under autocast (gisd.nn.precision)
     layers, rep = [], rep_in
     for i, width in enumerate(hidden):
         nxt = hidden_representation(rep_in.group, width, activation)
-        layers += [EquivariantLinear(rep, nxt, full_precision=i == 0, init=init, relu_input=i > 0 and activation is nn.ReLU,
-                                     members=members),
-                   activation()]
+        layers += [
+            EquivariantLinear(
+                rep, nxt, full_precision=i == 0, init=init, relu_input=i > 0 and activation is nn.ReLU, members=members
+            ),
+            activation(),
+        ]
         rep = nxt
     return layers, rep
 
@@ -63,15 +71,31 @@ class EquivariantMLP(nn.Module):
     :param members: E independent networks in one (`gisd.nn.members`).
     """
 
-    def __init__(self, rep_in: Representation, rep_out: Representation, hidden: Hidden = (1024, 1024), activation=nn.ReLU,
-                 init: str = "torch", out_init: str | None = None, members: int = 1):
+    def __init__(
+        self,
+        rep_in: Representation,
+        rep_out: Representation,
+        hidden: Hidden = (1024, 1024),
+        activation=nn.ReLU,
+        init: str = "torch",
+        out_init: str | None = None,
+        members: int = 1,
+    ):
         super().__init__()
         if rep_in.group != rep_out.group:
-            raise ValueError(f"EquivariantMLP: rep_in is a representation of {rep_in.group.name}, rep_out of {rep_out.group.name}")
+            raise ValueError(
+                f"EquivariantMLP: rep_in is a representation of {rep_in.group.name}, rep_out of {rep_out.group.name}"
+            )
         self.rep_in, self.rep_out = rep_in, rep_out
         layers, last = equivariant_trunk(rep_in, hidden, activation, init, members)
-        head = EquivariantLinear(last, rep_out, full_precision=True, init=out_init or init,
-                                 relu_input=bool(layers) and activation is nn.ReLU, members=members)
+        head = EquivariantLinear(
+            last,
+            rep_out,
+            full_precision=True,
+            init=out_init or init,
+            relu_input=bool(layers) and activation is nn.ReLU,
+            members=members,
+        )
         self.layers = nn.Sequential(*layers, head)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -90,16 +114,27 @@ class GroupPooling(nn.Module):
         regular = regular_representation(G)
         fields, rem = divmod(rep.size, G.order)
         offsets = np.repeat(np.arange(fields) * G.order, G.order)
-        is_regular = rem == 0 and rep.is_permutation and all(
-            np.array_equal(rep.signed_permutation(g)[0], np.tile(regular.signed_permutation(g)[0], fields) + offsets) for g in G
+        is_regular = (
+            rem == 0
+            and rep.is_permutation
+            and all(
+                np.array_equal(
+                    rep.signed_permutation(g)[0], np.tile(regular.signed_permutation(g)[0], fields) + offsets
+                )
+                for g in G
+            )
         )
         if not is_regular:
-            raise ValueError(f"GroupPooling needs copies of the regular representation of {G.name}, got {rep.name} (size {rep.size})")
+            raise ValueError(
+                f"GroupPooling needs copies of the regular representation of {G.name}, got {rep.name} (size {rep.size})"
+            )
         self.rep, self.fields, self.order = rep, fields, G.order
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.shape[-1] != self.rep.size:
-            raise ValueError(f"GroupPooling expects inputs of size {self.rep.size} ({self.rep.name}), got {x.shape[-1]}")
+            raise ValueError(
+                f"GroupPooling expects inputs of size {self.rep.size} ({self.rep.name}), got {x.shape[-1]}"
+            )
         return x.unflatten(-1, (self.fields, self.order)).mean(-1)
 
 
@@ -130,8 +165,16 @@ class InvariantMLP(nn.Module):
     :param members: E independent networks in one (`gisd.nn.members`).
     """
 
-    def __init__(self, rep_in: Representation, out_dim: int = 1, hidden: Hidden = (1024, 1024), activation=nn.ReLU,
-                 init: str = "torch", out_init: str | None = None, members: int = 1):
+    def __init__(
+        self,
+        rep_in: Representation,
+        out_dim: int = 1,
+        hidden: Hidden = (1024, 1024),
+        activation=nn.ReLU,
+        init: str = "torch",
+        out_init: str | None = None,
+        members: int = 1,
+    ):
         super().__init__()
         self.rep_in, self.out_dim = rep_in, out_dim
         out_init = out_init or init
@@ -141,8 +184,15 @@ class InvariantMLP(nn.Module):
             init_linear(readout, out_init, gain=pooled_relu_gain(rep_in.group.order) if activation is nn.ReLU else 1.0)
             layers += [GroupPooling(last), readout]
         else:
-            layers = [EquivariantLinear(rep_in, rep_in.group.trivial_representation() * out_dim, full_precision=True,
-                                        init=out_init, members=members)]
+            layers = [
+                EquivariantLinear(
+                    rep_in,
+                    rep_in.group.trivial_representation() * out_dim,
+                    full_precision=True,
+                    init=out_init,
+                    members=members,
+                )
+            ]
         self.layers = nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

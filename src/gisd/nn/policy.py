@@ -28,8 +28,9 @@ def _tanh_gaussian_log_prob_of_u(u: torch.Tensor, mean: torch.Tensor, log_std: t
     return (gaussian - log_det).sum(-1)
 
 
-def tanh_gaussian_sample(mean: torch.Tensor, log_std: torch.Tensor, deterministic: bool = False,
-                         noise: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+def tanh_gaussian_sample(
+    mean: torch.Tensor, log_std: torch.Tensor, deterministic: bool = False, noise: torch.Tensor | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
     """(a, log π(a)) for a = tanh(u), u = μ + σ ε (reparameterised), or u = μ when deterministic.
 
     log π(a) = Σ_i [log N(u_i; μ_i, σ_i²) - log(1 - tanh(u_i)²)], summed over the last axis.
@@ -41,7 +42,9 @@ def tanh_gaussian_sample(mean: torch.Tensor, log_std: torch.Tensor, deterministi
     return torch.tanh(u), _tanh_gaussian_log_prob_of_u(u, mean, log_std)
 
 
-def tanh_gaussian_log_prob(mean: torch.Tensor, log_std: torch.Tensor, action: torch.Tensor, eps: float = 1e-6) -> torch.Tensor:
+def tanh_gaussian_log_prob(
+    mean: torch.Tensor, log_std: torch.Tensor, action: torch.Tensor, eps: float = 1e-6
+) -> torch.Tensor:
     """log π(a) of a given action in (-1, 1) (u = atanh a, clipped `eps` inside the bounds)."""
     u = torch.atanh(action.clamp(-1 + eps, 1 - eps))
     return _tanh_gaussian_log_prob_of_u(u, mean, log_std)
@@ -77,9 +80,17 @@ class EquivariantGaussianPolicy(nn.Module):
     :param members: E independent policies in one (`gisd.nn.members`).
     """
 
-    def __init__(self, rep_in: Representation, action_rep: Representation, hidden: Hidden = (1024, 1024),
-                 activation=nn.Tanh, init: str = "xavier_uniform", out_init: str = "xavier_normal", log_std: str = "clamp",
-                 members: int = 1):
+    def __init__(
+        self,
+        rep_in: Representation,
+        action_rep: Representation,
+        hidden: Hidden = (1024, 1024),
+        activation=nn.Tanh,
+        init: str = "xavier_uniform",
+        out_init: str = "xavier_normal",
+        log_std: str = "clamp",
+        members: int = 1,
+    ):
         super().__init__()
         if not action_rep.is_signed_permutation:
             raise ValueError(
@@ -96,7 +107,9 @@ class EquivariantGaussianPolicy(nn.Module):
         layers, last = equivariant_trunk(rep_in, hidden, activation, init, members)
         self.trunk = nn.Sequential(*layers)
         self.mean_head = EquivariantLinear(last, action_rep, full_precision=True, init=out_init, members=members)
-        self.log_std_head = EquivariantLinear(last, action_rep.abs(), full_precision=True, init=out_init, members=members)
+        self.log_std_head = EquivariantLinear(
+            last, action_rep.abs(), full_precision=True, init=out_init, members=members
+        )
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = self.trunk(x)

@@ -4,9 +4,11 @@ Inside a `torch.autocast(..., dtype=torch.bfloat16)` region (`SkillAgent(precisi
 convolution layers compute in bfloat16. bfloat16 keeps 8 significant bits, too few for what the losses
 difference and regress: φ(s′) − φ(s) between two encodings of similar size, Q-values against Bellman
 targets, and the raw observations themselves (a position of 10 is rounded to 1/16, more than a step
-moves). So a network's input and output layers (`MemberLinear(full_precision=True)`, `EquivariantLinear(full_precision=True)`)
+moves). So a network's input and output layers (`MemberLinear(full_precision=True)`,
+`EquivariantLinear(full_precision=True)`)
 always compute in float32 from a float32 copy of their input, only the wide hidden-to-hidden layers
-autocast, and weight assembly (`AssembledModule.weights`) and group averaging never do. The layers' parameters, the optimiser state and the losses are float32
+autocast, and weight assembly (`AssembledModule.weights`) and group averaging never do. The layers'
+parameters, the optimiser state and the losses are float32
 throughout; an equivariant layer's weight is tied exactly, so rounding it to bfloat16 keeps it equivariant.
 """
 

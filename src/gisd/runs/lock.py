@@ -84,11 +84,14 @@ def hold(folder: Path, what: str = "run") -> RunLock:
         if created:
             (folder / LOCK).unlink(missing_ok=True)
             folder.rmdir()
-        raise UserError(f"{folder} is in use by {holder}; wait for it to end (or stop it) before writing to this "
-                        f"{what} folder") from None
+        raise UserError(
+            f"{folder} is in use by {holder}; wait for it to end (or stop it) before writing to this {what} folder"
+        ) from None
     f.seek(0)
     f.truncate()
-    f.write(f"process {os.getpid()} ({' '.join(os.path.basename(a) if i == 0 else a for i, a in enumerate(sys.argv))[:200]})\n")
+    f.write(
+        f"process {os.getpid()} ({' '.join(os.path.basename(a) if i == 0 else a for i, a in enumerate(sys.argv))[:200]})\n"
+    )
     f.flush()
     _held[key] = [f, 1]
     return RunLock(folder, created)

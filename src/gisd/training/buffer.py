@@ -50,8 +50,10 @@ def check_memory(need: int, what: str, memory_limit: int | None = None) -> None:
     """UserError naming `what` when `need` bytes exceed 80 % of the memory available (or of `memory_limit`)."""
     limit = available_memory_bytes() if memory_limit is None else memory_limit
     if limit is not None and need > 0.8 * limit:
-        raise UserError(f"{what} needs {need / 2**30:.1f} GiB but only {limit / 2**30:.1f} GiB of memory is available; "
-                        f"lower buffer_size")
+        raise UserError(
+            f"{what} needs {need / 2**30:.1f} GiB but only {limit / 2**30:.1f} GiB of memory is available; "
+            f"lower buffer_size"
+        )
 
 
 class EpisodeReplayBuffer:
@@ -63,8 +65,18 @@ class EpisodeReplayBuffer:
         paths); otherwise every step bootstraps.
     """
 
-    def __init__(self, capacity: int, episode_length: int, obs_shape: tuple[int, ...], action_dim: int, skill_dim: int,
-                 obs_dtype=np.float32, frame_stack: int = 1, memory_limit: int | None = None, terminal_last_step: bool = False):
+    def __init__(
+        self,
+        capacity: int,
+        episode_length: int,
+        obs_shape: tuple[int, ...],
+        action_dim: int,
+        skill_dim: int,
+        obs_dtype=np.float32,
+        frame_stack: int = 1,
+        memory_limit: int | None = None,
+        terminal_last_step: bool = False,
+    ):
         self.T = episode_length
         self.terminal_last_step = terminal_last_step
         self.episodes = capacity // episode_length
@@ -79,8 +91,11 @@ class EpisodeReplayBuffer:
         else:
             stored = self.obs_shape
         self.obs_dtype = np.dtype(obs_dtype)
-        need = (self.episodes * (self.T + 1) * int(np.prod(stored)) * self.obs_dtype.itemsize
-                + self.episodes * self.T * action_dim * 4 + self.episodes * skill_dim * 4)
+        need = (
+            self.episodes * (self.T + 1) * int(np.prod(stored)) * self.obs_dtype.itemsize
+            + self.episodes * self.T * action_dim * 4
+            + self.episodes * skill_dim * 4
+        )
         self.nbytes = need
         check_memory(need, f"a replay buffer of {capacity:,} transitions", memory_limit)
         self.obs = np.zeros((self.episodes, self.T + 1, *stored), dtype=self.obs_dtype)
@@ -96,9 +111,11 @@ class EpisodeReplayBuffer:
         """obs (N, T+1, *obs_shape), actions (N, T, A), skills (N, D): N whole episodes."""
         n = obs.shape[0]
         if obs.shape[1] != self.T + 1 or actions.shape[1] != self.T:
-            raise ValueError(f"episodes must have {self.T + 1} observations and {self.T} actions, got {obs.shape[1]} and {actions.shape[1]}")
+            raise ValueError(
+                f"episodes must have {self.T + 1} observations and {self.T} actions, got {obs.shape[1]} and {actions.shape[1]}"
+            )
         if self.k > 1:
-            obs = obs[:, :, -self.obs.shape[2]:]
+            obs = obs[:, :, -self.obs.shape[2] :]
         slots = (self.next_slot + np.arange(n)) % self.episodes
         self.obs[slots] = obs
         self.actions[slots] = actions
@@ -122,7 +139,9 @@ class EpisodeReplayBuffer:
             "next_obs": self._stacked(e, t + 1),
             "action": self.actions[e, t],
             "skill": self.skills[e],
-            "done": (t == self.T - 1).astype(np.float32) if self.terminal_last_step else np.zeros(batch_size, np.float32),
+            "done": (t == self.T - 1).astype(np.float32)
+            if self.terminal_last_step
+            else np.zeros(batch_size, np.float32),
         }
 
     def state_dict(self) -> dict:
@@ -131,19 +150,30 @@ class EpisodeReplayBuffer:
         import torch
 
         n = self.filled
-        return {"obs": torch.from_numpy(self.obs[:n]), "actions": torch.from_numpy(self.actions[:n]),
-                "skills": torch.from_numpy(self.skills[:n]), "next_slot": self.next_slot, "filled": self.filled}
+        return {
+            "obs": torch.from_numpy(self.obs[:n]),
+            "actions": torch.from_numpy(self.actions[:n]),
+            "skills": torch.from_numpy(self.skills[:n]),
+            "next_slot": self.next_slot,
+            "filled": self.filled,
+        }
 
     def load_state_dict(self, state: dict) -> None:
         n, next_slot = int(state["filled"]), int(state["next_slot"])
         if n > self.episodes:
-            raise UserError(f"the saved replay buffer holds {n} episodes, more than this run's capacity {self.episodes}")
+            raise UserError(
+                f"the saved replay buffer holds {n} episodes, more than this run's capacity {self.episodes}"
+            )
         if not 0 <= next_slot < self.episodes:
-            raise UserError(f"the saved replay buffer's next slot {next_slot} is outside this run's {self.episodes} slots")
+            raise UserError(
+                f"the saved replay buffer's next slot {next_slot} is outside this run's {self.episodes} slots"
+            )
         for name, ours in (("obs", self.obs), ("actions", self.actions), ("skills", self.skills)):
             if tuple(state[name].shape) != (n, *ours.shape[1:]):
-                raise UserError(f"the saved replay buffer's {name} have shape {tuple(state[name].shape)}, "
-                                f"this run's hold {(n, *ours.shape[1:])}")
+                raise UserError(
+                    f"the saved replay buffer's {name} have shape {tuple(state[name].shape)}, "
+                    f"this run's hold {(n, *ours.shape[1:])}"
+                )
         self.obs[:n] = state["obs"].numpy()
         self.actions[:n] = state["actions"].numpy()
         self.skills[:n] = state["skills"].numpy()

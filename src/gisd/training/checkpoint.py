@@ -131,7 +131,9 @@ def _verify_archive(path: Path) -> None:
         with zipfile.ZipFile(path) as z:
             bad = z.testzip()
     except zipfile.BadZipFile as exc:
-        raise UserError(f"checkpoint {path} is truncated ({_first_line(exc)}: its directory at the end is missing)") from None
+        raise UserError(
+            f"checkpoint {path} is truncated ({_first_line(exc)}: its directory at the end is missing)"
+        ) from None
     except (EOFError, OSError, zlib.error, ValueError, NotImplementedError) as exc:
         raise UserError(f"checkpoint {path} is corrupted ({_first_line(exc)})") from None
     if bad is not None:
@@ -154,14 +156,27 @@ def load_checkpoint(path: Path) -> dict:
     except pickle.UnpicklingError as exc:
         unsafe = [ln.strip() for ln in str(exc).splitlines() if "GLOBAL" in ln or "Unsupported" in ln]
         if unsafe:
-            raise UserError(f"checkpoint {path} holds objects that could run code on load; refused ({unsafe[0][:160]})") from None
+            raise UserError(
+                f"checkpoint {path} holds objects that could run code on load; refused ({unsafe[0][:160]})"
+            ) from None
         raise UserError(f"checkpoint {path} is corrupted ({_first_line(exc)})") from None
-    except (RuntimeError, EOFError, zipfile.BadZipFile, ValueError, OSError, KeyError, TypeError, AttributeError) as exc:
+    except (
+        RuntimeError,
+        EOFError,
+        zipfile.BadZipFile,
+        ValueError,
+        OSError,
+        KeyError,
+        TypeError,
+        AttributeError,
+    ) as exc:
         raise UserError(f"checkpoint {path} is corrupted ({_first_line(exc)})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise UserError(f"{path} is not a gisd checkpoint (no {FORMAT!r} tag)")
     if data.get("version") != VERSION:
-        raise UserError(f"checkpoint {path} has format version {data.get('version')!r}; this gisd reads version {VERSION}")
+        raise UserError(
+            f"checkpoint {path} has format version {data.get('version')!r}; this gisd reads version {VERSION}"
+        )
     return data
 
 

@@ -141,9 +141,22 @@ class Config:
             if not isinstance(getattr(self, name), bool):
                 raise UserError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if self.algo == "gisd" and self.normalize_obs == "preset":
-            raise UserError("normalize_obs=preset breaks GISD's equivariance (METRA's statistics are not invariant "
-                            "under the group); use normalize_obs=orbit, the orbit-averaged statistics, or none")
-        for name in ("steps", "num_envs", "grad_steps", "batch_size", "buffer_size", "skill_dim", "eval_every", "eval_skills", "checkpoint_every", "keep_checkpoints"):
+            raise UserError(
+                "normalize_obs=preset breaks GISD's equivariance (METRA's statistics are not invariant "
+                "under the group); use normalize_obs=orbit, the orbit-averaged statistics, or none"
+            )
+        for name in (
+            "steps",
+            "num_envs",
+            "grad_steps",
+            "batch_size",
+            "buffer_size",
+            "skill_dim",
+            "eval_every",
+            "eval_skills",
+            "checkpoint_every",
+            "keep_checkpoints",
+        ):
             if getattr(self, name) < 1:
                 raise UserError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.threads < 0:
@@ -154,7 +167,15 @@ class Config:
             widths = getattr(self, name)
             if not widths or any(h < 1 for h in widths):
                 raise UserError(f"{name} must be a non-empty list of positive widths, got {widths}")
-        for name in ("lr", "tau", "alpha_init", "dual_lam_init", "dual_slack", "target_entropy_scale", "partial_gate_tolerance"):
+        for name in (
+            "lr",
+            "tau",
+            "alpha_init",
+            "dual_lam_init",
+            "dual_slack",
+            "target_entropy_scale",
+            "partial_gate_tolerance",
+        ):
             value = getattr(self, name)
             if not math.isfinite(value):
                 raise UserError(f"{name} must be a finite number, got {value}")
@@ -190,8 +211,10 @@ class Config:
             raise UserError(f"unknown config field(s) {unknown}")
         older = [name for name in ARCHITECTURE_FIELDS if name not in d]
         if older:
-            raise UserError(f"the config predates METRA's official networks (it has no {', '.join(older)}): its "
-                            f"checkpoints do not fit this version's networks; train the run again")
+            raise UserError(
+                f"the config predates METRA's official networks (it has no {', '.join(older)}): its "
+                f"checkpoints do not fit this version's networks; train the run again"
+            )
         d = dict(d)
         for name in ("hidden", "partial_free_hidden"):
             if name in d:
@@ -216,18 +239,41 @@ class Config:
 
 
 ANT = dict(env="ant", num_envs=8, grad_steps=50, steps=10_000_000, eval_every=10, checkpoint_every=10)
-QUADRUPED = dict(env="quadruped", num_envs=8, grad_steps=200, buffer_size=300_000, skill_dim=4, steps=6_000_000, eval_every=50)
+QUADRUPED = dict(
+    env="quadruped", num_envs=8, grad_steps=200, buffer_size=300_000, skill_dim=4, steps=6_000_000, eval_every=50
+)
 # The Quadruped on its 45 proprioceptive numbers: the pixel setting's skills (D = 4) and METRA's state-based update
 # ratio, with networks a CPU trains in hours. One torch thread: 256-wide updates gain little from a second, and on
 # cores shared with other runs two threads were 5-30x slower.
-QUADRUPED_STATE = dict(env="quadruped-state", num_envs=8, grad_steps=50, skill_dim=4, hidden=(256, 256), steps=2_000_000,
-                       eval_every=10, checkpoint_every=10, threads=1)
+QUADRUPED_STATE = dict(
+    env="quadruped-state",
+    num_envs=8,
+    grad_steps=50,
+    skill_dim=4,
+    hidden=(256, 256),
+    steps=2_000_000,
+    eval_every=10,
+    checkpoint_every=10,
+    threads=1,
+)
 # The arena is the laptop-sized benchmark: small networks and a higher update ratio learn in minutes. Its
 # unnormalised positions (up to 20) and lr 1e-3 learn faster from nn.Linear's init than from METRA's xavier
 # init (20k steps, seed 0: METRA 292 cells against 184, GISD 398 against 199; GISD seed 1: 200 against 204;
 # a random policy covers ~184), so both methods start from it here.
-ARENA = dict(env="arena", hidden=(128, 128), lr=1e-3, num_envs=8, grad_steps=50, learning_starts=1_600, buffer_size=200_000,
-             steps=40_000, eval_every=5, checkpoint_every=10, partial_free_hidden=(64, 64), init="torch")
+ARENA = dict(
+    env="arena",
+    hidden=(128, 128),
+    lr=1e-3,
+    num_envs=8,
+    grad_steps=50,
+    learning_starts=1_600,
+    buffer_size=200_000,
+    steps=40_000,
+    eval_every=5,
+    checkpoint_every=10,
+    partial_free_hidden=(64, 64),
+    init="torch",
+)
 # The maze is the arena's benchmark grown to branching corridors: the same small networks, a longer run, all of it buffered.
 MAZE = dict(ARENA, env="maze", steps=300_000, buffer_size=300_000, eval_every=10)
 
@@ -240,7 +286,9 @@ PRESETS: dict[str, dict] = {
     "quadruped-metra": dict(QUADRUPED, algo="metra"),
     "quadruped-gisd": dict(QUADRUPED, algo="gisd", policy="equivariant", irreps="trivial,flip,trivial,flip"),
     "quadruped-state-metra": dict(QUADRUPED_STATE, algo="metra"),
-    "quadruped-state-gisd": dict(QUADRUPED_STATE, algo="gisd", policy="equivariant", irreps="trivial,flip,trivial,flip"),
+    "quadruped-state-gisd": dict(
+        QUADRUPED_STATE, algo="gisd", policy="equivariant", irreps="trivial,flip,trivial,flip"
+    ),
     "arena-metra": dict(ARENA, algo="metra"),
     "arena-gisd": dict(ARENA, algo="gisd", policy="equivariant", irreps="rot1"),
     "maze-metra": dict(MAZE, algo="metra"),
@@ -266,11 +314,18 @@ def config_for_env(env: str, algo: str, obs_dim: int, group_order: int = 1) -> "
     """The configuration of an environment that has no preset (a user's own): METRA's hyperparameters with
     networks as wide as `scaled_width`, 8 × horizon steps then 50 updates per epoch."""
     width = scaled_width(obs_dim, group_order)
-    return Config(env=env, algo=algo, hidden=(width, width), partial_free_hidden=(width // 2, width // 2),
-                  steps=200_000, buffer_size=200_000, eval_every=10, checkpoint_every=10)
+    return Config(
+        env=env,
+        algo=algo,
+        hidden=(width, width),
+        partial_free_hidden=(width // 2, width // 2),
+        steps=200_000,
+        buffer_size=200_000,
+        eval_every=10,
+        checkpoint_every=10,
+    )
 
 
 def default_preset_for(env: str, algo: str) -> str | None:
     name = f"{env}-{algo}"
     return name if name in PRESETS else None
-

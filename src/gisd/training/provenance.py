@@ -43,8 +43,9 @@ def _source_folder() -> Path:
 def _git(*args: str) -> str | None:
     """git's stdout in the package's source folder, or None when git is missing, slow or fails."""
     try:
-        done = subprocess.run(["git", *args], cwd=_source_folder(), capture_output=True, text=True,
-                              timeout=GIT_TIMEOUT_S, check=False)
+        done = subprocess.run(
+            ["git", *args], cwd=_source_folder(), capture_output=True, text=True, timeout=GIT_TIMEOUT_S, check=False
+        )
     except (OSError, subprocess.SubprocessError, ValueError):
         return None
     return done.stdout if done.returncode == 0 else None
@@ -78,9 +79,15 @@ def _version(name: str) -> str:
 def describe() -> dict:
     """The source, the software and the thread count this process trains with."""
     commit, dirty = git_state()
-    return {"git_commit": commit, "git_dirty": dirty, "python": platform.python_version(),
-            **{name: _version(name) for name in PACKAGES}, "platform": platform.platform(),
-            "recorded_at": datetime.now(timezone.utc).isoformat(timespec="seconds"), "torch_threads": torch.get_num_threads()}
+    return {
+        "git_commit": commit,
+        "git_dirty": dirty,
+        "python": platform.python_version(),
+        **{name: _version(name) for name in PACKAGES},
+        "platform": platform.platform(),
+        "recorded_at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "torch_threads": torch.get_num_threads(),
+    }
 
 
 def read(folder) -> dict | None:

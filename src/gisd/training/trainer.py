@@ -50,8 +50,25 @@ from gisd.training import provenance
 from gisd.training.buffer import EpisodeReplayBuffer
 from gisd.training.config import Config
 
-METRIC_FIELDS = ["epoch", "env_steps", "coverage", "coverage_frac", "dead_ends", "sps", "wall_time", "loss/phi", "loss/dual",
-                 "loss/critic", "loss/actor", "loss/alpha", "reward", "dual_lam", "alpha", "phi_step", "entropy"]
+METRIC_FIELDS = [
+    "epoch",
+    "env_steps",
+    "coverage",
+    "coverage_frac",
+    "dead_ends",
+    "sps",
+    "wall_time",
+    "loss/phi",
+    "loss/dual",
+    "loss/critic",
+    "loss/actor",
+    "loss/alpha",
+    "reward",
+    "dual_lam",
+    "alpha",
+    "phi_step",
+    "entropy",
+]
 
 
 # fields a resumed run may change: train longer, on another device, in another precision or with other
@@ -108,15 +125,36 @@ def build_agent(cfg: Config, obs_shape, action_dim: int, symmetry, device: torch
         raise UserError(f"an {cfg.policy} policy needs an environment that declares a symmetry")
     skill_dim = space.dim if space is not None else cfg.skill_dim
     phi, actor, critic = build_networks(
-        obs_shape=obs_shape, action_dim=action_dim, skill_dim=skill_dim, hidden=tuple(cfg.hidden), algo=cfg.algo,
-        policy=cfg.policy, symmetry=symmetry, skill_rep=space.representation if space is not None else None,
+        obs_shape=obs_shape,
+        action_dim=action_dim,
+        skill_dim=skill_dim,
+        hidden=tuple(cfg.hidden),
+        algo=cfg.algo,
+        policy=cfg.policy,
+        symmetry=symmetry,
+        skill_rep=space.representation if space is not None else None,
         normalizer_stats=normalizer_stats(cfg, symmetry),
-        free_hidden=tuple(cfg.partial_free_hidden), gate_tolerance=cfg.partial_gate_tolerance,
-        style=NetworkStyle(actor_activation=cfg.actor_activation, init=cfg.init, log_std=cfg.log_std))
-    return SkillAgent(phi, actor, critic, action_dim=action_dim, skill_dim=skill_dim, lr=cfg.lr, discount=cfg.discount,
-                      tau=cfg.tau, alpha_init=cfg.alpha_init, target_entropy=-cfg.target_entropy_scale * action_dim,
-                      dual_lam_init=cfg.dual_lam_init, dual_slack=cfg.dual_slack, constraint=cfg.constraint, device=device,
-                      precision=cfg.precision)
+        free_hidden=tuple(cfg.partial_free_hidden),
+        gate_tolerance=cfg.partial_gate_tolerance,
+        style=NetworkStyle(actor_activation=cfg.actor_activation, init=cfg.init, log_std=cfg.log_std),
+    )
+    return SkillAgent(
+        phi,
+        actor,
+        critic,
+        action_dim=action_dim,
+        skill_dim=skill_dim,
+        lr=cfg.lr,
+        discount=cfg.discount,
+        tau=cfg.tau,
+        alpha_init=cfg.alpha_init,
+        target_entropy=-cfg.target_entropy_scale * action_dim,
+        dual_lam_init=cfg.dual_lam_init,
+        dual_slack=cfg.dual_slack,
+        constraint=cfg.constraint,
+        device=device,
+        precision=cfg.precision,
+    )
 
 
 class MetricsLog:
@@ -312,9 +350,16 @@ class Trainer:
         if cfg.compile and not self.own_stream:  # a seed batch compiles its batched agent instead
             compile_networks(self.agent)
         pixels = len(obs_shape) == 3
-        self.buffer = EpisodeReplayBuffer(cfg.buffer_size, self.T, obs_shape, action_dim, self.agent.skill_dim,
-                                          obs_dtype=np.uint8 if pixels else np.float32, frame_stack=3 if pixels else 1,
-                                          terminal_last_step=cfg.terminal_last_step)
+        self.buffer = EpisodeReplayBuffer(
+            cfg.buffer_size,
+            self.T,
+            obs_shape,
+            action_dim,
+            self.agent.skill_dim,
+            obs_dtype=np.uint8 if pixels else np.float32,
+            frame_stack=3 if pixels else 1,
+            terminal_last_step=cfg.terminal_last_step,
+        )
         self.coverage_region = declared(cfg.env, "coverage_region")
         self.walls = declared(cfg.env, "walls")
         self.dead_ends = declared(cfg.env, "dead_ends")
@@ -379,19 +424,30 @@ class Trainer:
                 torch.cuda.set_rng_state_all(cuda_rng)
             if self.torch_generator is not None and not self._own_cpu_stream() and "torch_generator" in state:
                 self.torch_generator.set_state(state["torch_generator"])
-            self.epoch, self.env_steps, self.wall_time = int(state["epoch"]), int(state["env_steps"]), float(state["wall_time"])
+            self.epoch, self.env_steps, self.wall_time = (
+                int(state["epoch"]),
+                int(state["env_steps"]),
+                float(state["wall_time"]),
+            )
         except (KeyError, IndexError, TypeError, ValueError, RuntimeError) as exc:
-            raise UserError(f"checkpoint {path} does not fit this run ({type(exc).__name__}: "
-                            f"{str(exc).splitlines()[0][:160] if str(exc) else ''})") from None
+            raise UserError(
+                f"checkpoint {path} does not fit this run ({type(exc).__name__}: "
+                f"{str(exc).splitlines()[0][:160] if str(exc) else ''})"
+            ) from None
 
     def save_checkpoint(self) -> Path:
         """ckpt_<epoch>.pt, written atomically; refused (NonFiniteError) if any weight is not finite."""
         check_finite_weights(self.agent, self.env_steps)
         path = self.out / f"ckpt_{self.epoch}.pt"
         payload = {
-            "agent": self.agent.training_state(), "buffer": self.buffer.state_dict(),
-            "numpy_rng": rng_state_to(self.rng.bit_generator.state), "torch_rng": self.torch_rng_state(),
-            "epoch": self.epoch, "env_steps": self.env_steps, "wall_time": self.wall_time, "config": self.cfg.to_dict(),
+            "agent": self.agent.training_state(),
+            "buffer": self.buffer.state_dict(),
+            "numpy_rng": rng_state_to(self.rng.bit_generator.state),
+            "torch_rng": self.torch_rng_state(),
+            "epoch": self.epoch,
+            "env_steps": self.env_steps,
+            "wall_time": self.wall_time,
+            "config": self.cfg.to_dict(),
         }
         if self.device.type == "cuda":
             payload["cuda_rng"] = torch.cuda.get_rng_state_all()
@@ -441,10 +497,15 @@ class Trainer:
         """The run's thread budget for a batch that steps in threads (the Ant's); None: its default."""
         return (self.cfg.threads or None) if env_id(self.cfg.env) == ENVS["ant"][0] else None
 
+    @property
+    def episode_seed(self) -> int:
+        """The start states of this epoch's collection."""
+        return _episode_seed(self.cfg.seed, self.epoch)
+
     def collect_epoch(self) -> None:
         n = self.cfg.num_envs
         z = self.agent.sample_skills(n, self.rng)
-        obs, _ = self.env.reset(seed=_episode_seed(self.cfg.seed, self.epoch))
+        obs, _ = self.env.reset(seed=self.episode_seed)
         check_finite_array("observation", obs, self.env_steps)
         traj = np.empty((n, self.T + 1, *obs.shape[1:]), dtype=self.buffer.obs_dtype)
         actions = np.empty((n, self.T, self.env.single_action_space.shape[0]), dtype=np.float32)
@@ -460,11 +521,12 @@ class Trainer:
         self.buffer.add_episodes(traj, actions, z)
         self.env_steps += n * self.T
 
-    def evaluation_skills(self) -> np.ndarray:
+    def evaluation_skills(self, epoch: int | None = None) -> np.ndarray:
         """Skills from the prior: fresh at every evaluation (METRA's protocol), or the same set every time
-        (`eval_skill_draw=fixed`). Drawn from their own stream of (seed, epoch), so evaluating never changes
-        the training run and a resumed run draws the same skills."""
-        seed = evaluation_skill_seed(self.cfg.seed, self.epoch, self.cfg.eval_skill_draw)
+        (`eval_skill_draw=fixed`). Drawn from their own stream of (seed, epoch) (default: the epoch reached),
+        so evaluating never changes the training run and a resumed run draws the same skills."""
+        epoch = self.epoch if epoch is None else epoch
+        seed = evaluation_skill_seed(self.cfg.seed, epoch, self.cfg.eval_skill_draw)
         return self.agent.sample_skills(self.cfg.eval_skills, np.random.default_rng(seed))
 
     def rollout(self, z: np.ndarray, deterministic: bool = True, seed: int = 0):
@@ -479,17 +541,38 @@ class Trainer:
                 xy.append(info["xy"])
         return np.stack(xy, axis=1)  # (skills, T+1, 2)
 
+    @property
+    def evaluation_seed(self) -> int:
+        """The start states of every evaluation (the same each time, so that curves compare skills, not starts)."""
+        return 20_000 + self.cfg.seed
+
+    def evaluation_due(self) -> bool:
+        """Whether the epoch that is ending (`epoch` + 1) evaluates."""
+        return (self.epoch + 1) % self.cfg.eval_every == 0 or self.epoch + 1 == self.total_epochs
+
     def evaluate(self) -> dict:
         z = self.evaluation_skills()
-        xy = self.rollout(z, seed=20_000 + self.cfg.seed)
+        return self.evaluation_metrics(z, self.rollout(z, seed=self.evaluation_seed))
+
+    def evaluation_metrics(self, z: np.ndarray, xy: np.ndarray) -> dict:
+        """Coverage (and dead ends reached) of the skills z's trajectories xy (skills, T + 1, 2), and their plot."""
         region = self.coverage_region
-        out = {"coverage": coverage(xy), "coverage_frac": region_coverage(xy, region) if region is not None else None,
-               "dead_ends": dead_ends_reached(xy, self.dead_ends) if self.dead_ends is not None else None}
+        out = {
+            "coverage": coverage(xy),
+            "coverage_frac": region_coverage(xy, region) if region is not None else None,
+            "dead_ends": dead_ends_reached(xy, self.dead_ends) if self.dead_ends is not None else None,
+        }
         from gisd.evaluation.plots import plot_skills
 
         with writing(self.out / "skills.png"):
-            plot_skills(xy, z, self.out / "skills.png", title=f"{self.cfg.algo} on {self.cfg.env}, {self.env_steps:,} env steps",
-                        region=region, walls=self.walls)
+            plot_skills(
+                xy,
+                z,
+                self.out / "skills.png",
+                title=f"{self.cfg.algo} on {self.cfg.env}, {self.env_steps:,} env steps",
+                region=region,
+                walls=self.walls,
+            )
         return out
 
     # ---------------------------------------------------------------- the loop
@@ -518,15 +601,19 @@ class Trainer:
     def total_epochs(self) -> int:
         return math.ceil(self.cfg.steps / (self.cfg.num_envs * self.T))
 
-    def close_epoch(self, stats: dict, t0: float, writer, sig: dict, bar=None, last: dict | None = None) -> tuple[dict, bool]:
+    def close_epoch(
+        self, stats: dict, t0: float, writer, sig: dict, bar=None, last: dict | None = None, evaluate=None
+    ) -> tuple[dict, bool]:
         """After an epoch's collection and updates (begun at perf_counter `t0`): check the weights, evaluate when
-        due, log the row, checkpoint when due; (the row, whether the run is to stop)."""
+        due (by `evaluate()`, default `self.evaluate`), log the row, checkpoint when due; (the row, whether the
+        run is to stop)."""
         cfg, steps_per_epoch = self.cfg, self.cfg.num_envs * self.T
         check_finite_weights(self.agent, self.env_steps)
+        due = self.evaluation_due()
         self.epoch += 1
         row = {"epoch": self.epoch, "env_steps": self.env_steps, **stats}
-        if self.epoch % cfg.eval_every == 0 or self.epoch == self.total_epochs:
-            row.update(self.evaluate())
+        if due:
+            row.update((evaluate or self.evaluate)())
         dt = time.perf_counter() - t0
         self.wall_time += dt
         row.update(sps=round(steps_per_epoch / dt, 1), wall_time=round(self.wall_time, 2))
@@ -566,8 +653,10 @@ class Trainer:
         if bad:
             first = min(int((~torch.isfinite(series[k])).nonzero()[0]) for k in bad)
             names = [k for k in bad if not math.isfinite(float(series[k][first]))]
-            raise NonFiniteError(f"non-finite {', '.join(names)} at env step {self.env_steps} "
-                                 f"(update {first + 1} of {self.cfg.grad_steps} in epoch {self.epoch + 1})")
+            raise NonFiniteError(
+                f"non-finite {', '.join(names)} at env step {self.env_steps} "
+                f"(update {first + 1} of {self.cfg.grad_steps} in epoch {self.epoch + 1})"
+            )
         return stats
 
 
@@ -624,20 +713,28 @@ def owned(state):
     return state
 
 
-
 def _episode_seed(seed: int, epoch: int) -> int:
     return (seed * 1_000_003 + epoch) % 2**31
 
 
 def rng_state_to(state: dict) -> dict:
     """numpy's PCG64 state as plain ints and strings (it is already; big ints become strings for safe loading)."""
-    return {"bit_generator": state["bit_generator"], "state": str(state["state"]["state"]), "inc": str(state["state"]["inc"]),
-            "has_uint32": state["has_uint32"], "uinteger": state["uinteger"]}
+    return {
+        "bit_generator": state["bit_generator"],
+        "state": str(state["state"]["state"]),
+        "inc": str(state["state"]["inc"]),
+        "has_uint32": state["has_uint32"],
+        "uinteger": state["uinteger"],
+    }
 
 
 def rng_state_from(saved: dict) -> dict:
-    return {"bit_generator": saved["bit_generator"], "state": {"state": int(saved["state"]), "inc": int(saved["inc"])},
-            "has_uint32": saved["has_uint32"], "uinteger": saved["uinteger"]}
+    return {
+        "bit_generator": saved["bit_generator"],
+        "state": {"state": int(saved["state"]), "inc": int(saved["inc"])},
+        "has_uint32": saved["has_uint32"],
+        "uinteger": saved["uinteger"],
+    }
 
 
 def _progress(cfg: Config, total: int, initial: int):
