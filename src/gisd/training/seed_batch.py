@@ -32,7 +32,7 @@ import torch
 
 from gisd.agents.seeds import seed_state, stack_agents
 from gisd.agents.skill_discovery import NonFiniteError
-from gisd.envs.vector import make_vector
+from gisd.envs.vector import GymLoopVectorEnv, make_vector
 from gisd.errors import UserError
 from gisd.training.buffer import check_memory
 from gisd.training.checkpoint import checkpoint_paths
@@ -112,6 +112,10 @@ class SeedBatch:
                 cfg.env, len(self.seeds) * cfg.num_envs, seed=self.seeds[0], threads=first._simulator_threads()
             )
             self.eval_env = None
+            # One batch of S × eval_skills environments pays where the batch is stepped natively (the arena,
+            # the maze, the Ant's threads); a loop over Gymnasium environments (dm_control's Quadruped) would
+            # only multiply its simulators, hundreds of them, so there each seed evaluates alone.
+            self.batched_evaluation = not isinstance(self.env, GymLoopVectorEnv)
             if self.root is not None:
                 self._write_seed_record()
         except BaseException:
@@ -153,6 +157,9 @@ class SeedBatch:
             sig = stack.enter_context(stop_signals())
             for r, w in zip(self.runs, writers):
                 r.evaluate_at_start(w)
+                if self.batched_evaluation and r.eval_env is not None:  # the batch evaluates for it from now on
+                    r.eval_env.close()
+                    r.eval_env = None
             while self.runs[0].epoch < total and self.active():
                 t0 = time.perf_counter()
                 self.collect_epoch()
@@ -205,8 +212,8 @@ class SeedBatch:
         """Where this epoch evaluates: every seed's skills rolled out in one batch of S × eval_skills; per seed
         index the call that turns its trajectories into its metrics and plot (`Trainer.evaluation_metrics`)."""
         due = [(i, r) for i, r in self.active() if r.evaluation_due()]
-        if not due:
-            return {}
+        if not due or not self.batched_evaluation:
+            return {}  # each run evaluates alone (Trainer.evaluate), with its own eval_skills environments
         cfg, first = self.cfg, self.runs[0]
         S, K, T = len(self.runs), cfg.eval_skills, first.T
         z = np.stack([r.evaluation_skills(epoch=r.epoch + 1) for r in self.runs])  # the epoch that is ending
