@@ -90,7 +90,8 @@ class SkillPolicy:
         loaded = load_run_state(run_dir, device)
         self.config, self._agent, self.folder = loaded.cfg, loaded.agent, Path(run_dir)
         self.epoch, self.env_steps, self.checkpoint = loaded.epoch, loaded.env_steps, loaded.checkpoint
-        _, _, self.symmetry = spaces_of(self.config.env)
+        obs_shape, _, self.symmetry = spaces_of(self.config.env)
+        self._obs_shape = tuple(obs_shape)
         self.group = self.symmetry.group if self.symmetry is not None else None
         self.skill_space = skill_space(self.config, self.symmetry) if self.config.algo == "gisd" else None
         self.skill_dim = self._agent.skill_dim
@@ -116,7 +117,7 @@ class SkillPolicy:
     def encode(self, obs) -> np.ndarray:
         """φ(s) (N, D) of observations (N, ·), or of one observation."""
         arr = np.asarray(obs, dtype=np.float32)
-        single = arr.ndim == len(self._obs_shape())
+        single = arr.ndim == len(self._obs_shape)
         out = self._agent.encode(arr[None] if single else arr)
         return out[0] if single else out
 
@@ -126,21 +127,16 @@ class SkillPolicy:
             raise UserError(f"{self.config.algo} skills carry no group action (METRA's skills have no representation)")
         return self.skill_space.representation.apply(g, np.asarray(z, dtype=np.float64)).astype(np.float32)
 
-    def _obs_shape(self) -> tuple[int, ...]:
-        from gisd.evaluation.evaluate import spaces_of
-
-        return tuple(spaces_of(self.config.env)[0])
-
     def _batch(self, obs, z):
         obs = np.asarray(obs) if not torch.is_tensor(obs) else obs.cpu().numpy()
         z = np.asarray(z, dtype=np.float32)
-        single = obs.ndim == len(self._obs_shape())
+        single = obs.ndim == len(self._obs_shape)
         if single:
             obs, z = obs[None], z[None]
         if z.shape != (len(obs), self.skill_dim):
             raise UserError(f"skills must be ({len(obs)}, {self.skill_dim}) for {len(obs)} observations, got {z.shape}")
-        if tuple(obs.shape[1:]) != self._obs_shape():
-            raise UserError(f"observations of {self.config.env} are {self._obs_shape()}, got {tuple(obs.shape[1:])}")
+        if tuple(obs.shape[1:]) != self._obs_shape:
+            raise UserError(f"observations of {self.config.env} are {self._obs_shape}, got {tuple(obs.shape[1:])}")
         return obs, z, single
 
 

@@ -208,10 +208,9 @@ def run(args) -> int:
 
 def run_seeds(args) -> int:
     """`gisd train --seeds …`: the seeds of one configuration in one process (`gisd.training.seed_batch`)."""
-    from gisd.training.seed_batch import SeedBatch, check_seed_set
+    from gisd.training.seed_batch import SeedBatch
     from gisd.training.trainer import STOP_EXIT_CODES
 
-    check_seed_set(args.seeds)
     if (
         args.resume
         and args.out is not None
