@@ -32,11 +32,12 @@ from pathlib import Path
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from gisd.agents.methods import build_agent
 from gisd.agents.seeds import stack_agents
 from gisd.envs import make, symmetry_of
 from gisd.training.config import preset
 from gisd.training.seed_batch import SeedBatch
-from gisd.training.trainer import Trainer, build_agent
+from gisd.training.trainer import Trainer
 
 DEVICE = torch.device("cpu")
 
@@ -135,7 +136,7 @@ import sys, time, torch
 torch.set_num_threads(int(sys.argv[1]))
 from gisd.envs import make, symmetry_of
 from gisd.training.config import preset
-from gisd.training.trainer import build_agent
+from gisd.agents.methods import build_agent
 env = make("arena"); sym = symmetry_of(env)
 cfg = preset(sys.argv[2]); torch.manual_seed(0)
 agent = build_agent(cfg, env.observation_space.shape, 2, sym, torch.device("cpu"))

@@ -27,11 +27,11 @@ from pathlib import Path
 
 import torch
 
+from gisd.agents.methods import build_agent
 from gisd.agents.symmetry import agent_symmetry_errors
 from gisd.envs.ant import ant_symmetry
 from gisd.groups import FourierSpace
 from gisd.training.config import preset
-from gisd.training.trainer import build_agent
 
 LINES: list[str] = []
 

@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from gisd.agents.networks import PartialCritic, orbit_averaged_statistics
+from gisd.agents.methods import build_agent
+from gisd.agents.networks import orbit_averaged_statistics
+from gisd.agents.pe_sac import PartialCritic
 from gisd.agents.symmetry import agent_symmetry_errors
 from gisd.envs.ant import ant_symmetry
 from gisd.groups import CyclicGroup, FourierSpace, regular_representation
 from gisd.nn import act
 from gisd.training.config import preset
-from gisd.training.trainer import build_agent
 
 torch.set_num_threads(1)
 

@@ -11,9 +11,9 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import naive_metra  # noqa: E402
+from gisd.agents.methods import build_agent  # noqa: E402
 from gisd.agents.networks import split_twin  # noqa: E402
 from gisd.training.config import preset  # noqa: E402
-from gisd.training.trainer import build_agent  # noqa: E402
 from naive_metra import NaiveMetra  # noqa: E402
 
 torch.set_num_threads(1)

@@ -4,9 +4,10 @@ import copy
 
 import torch
 
+from gisd.agents.methods import build_agent
 from gisd.envs import make, symmetry_of
 from gisd.training.config import preset
-from gisd.training.trainer import RESUMABLE_CHANGES, build_agent, compile_networks
+from gisd.training.trainer import RESUMABLE_CHANGES, compile_networks
 
 
 def test_a_compiled_agent_takes_the_eager_update_and_keeps_its_state_dict():

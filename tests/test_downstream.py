@@ -316,9 +316,9 @@ def test_the_group_maps_the_trained_quadrant_onto_its_orbit():
 # ------------------------------------------------------------------ the Quadruped's dict observations
 def test_quadruped_goal_runs_over_a_pixel_skill_run(tmp_path):
     """A fake (untrained) pixel skill run: one short epoch through pixels, the dict buffer and an update."""
+    from gisd.agents.methods import build_agent
     from gisd.training import checkpoint as ckpt
     from gisd.training.config import preset
-    from gisd.training.trainer import build_agent
 
     cfg = preset("quadruped-gisd").override(hidden=(16, 16), device="cpu")
     env = gym.make("gisd/Quadruped-v0")

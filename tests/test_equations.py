@@ -13,6 +13,7 @@ import pytest
 import torch
 
 from gisd.agents import losses
+from gisd.agents.methods import build_agent
 from gisd.agents.networks import Normalizer, orbit_averaged_statistics
 from gisd.agents.symmetry import agent_symmetry_errors
 from gisd.envs.ant import ant_symmetry
@@ -20,7 +21,6 @@ from gisd.envs.statistics import observation_statistics
 from gisd.evaluation import coverage
 from gisd.groups import CyclicGroup, FourierSpace, Representation
 from gisd.training.config import Config, preset
-from gisd.training.trainer import build_agent
 
 torch.set_num_threads(1)
 

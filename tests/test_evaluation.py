@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import torch
 
+from gisd.agents.methods import build_agent
 from gisd.cli import main
 from gisd.envs.vector import make_vector
 from gisd.evaluation.evaluate import coverage_metrics, load_run, orbit_summary
@@ -19,7 +20,7 @@ from gisd.evaluation.orbit import UndefinedOrbitError, orbit_consistency
 from gisd.evaluation.report import aggregate_curves, find_runs, write_report
 from gisd.nn.linear import EquivariantLinear
 from gisd.training.config import preset
-from gisd.training.trainer import METRIC_FIELDS, Trainer, build_agent
+from gisd.training.trainer import METRIC_FIELDS, Trainer
 
 torch.set_num_threads(1)
 

@@ -17,7 +17,9 @@ import pytest
 import torch
 from torch import nn
 
-from gisd.agents.networks import EquivariantActor, PartialActor, PartialCritic, PlainActor, PlainCritic
+from gisd.agents.methods import build_agent
+from gisd.agents.networks import EquivariantActor, PlainActor, PlainCritic
+from gisd.agents.pe_sac import PartialActor, PartialCritic
 from gisd.agents.symmetry import agent_symmetry_errors
 from gisd.envs.ant import ant_symmetry
 from gisd.envs.statistics import observation_statistics
@@ -27,7 +29,6 @@ from gisd.nn import EquivariantLinear, act
 from gisd.nn.policy import LOG_STD_BOUNDS
 from gisd.training.buffer import EpisodeReplayBuffer
 from gisd.training.config import Config, preset
-from gisd.training.trainer import build_agent
 
 torch.set_num_threads(1)
 SYM = ant_symmetry()

@@ -92,10 +92,10 @@ def test_each_member_of_an_equivariant_layer_is_equivariant_and_its_own_layer():
 @pytest.mark.parametrize("policy", ["plain", "equivariant", "partial"])
 def test_the_twin_critic_is_bitwise_the_two_critics_it_was_built_from(policy):
     """One network of two members computes Q₁ and Q₂ of the two critics built alone, and their gradients."""
+    from gisd.agents.methods import build_agent
     from gisd.agents.networks import split_twin
     from gisd.envs import make, symmetry_of
     from gisd.training.config import preset
-    from gisd.training.trainer import build_agent
 
     env = make("arena")
     sym = symmetry_of(env)

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 import torch
 
-from gisd.agents.networks import GroupAverage, mlp
+from gisd.agents.networks import mlp
+from gisd.agents.pe_sac import GroupAverage
 from gisd.agents.sac import make_adam
 from gisd.errors import UserError
 from gisd.groups import CyclicGroup, regular_representation

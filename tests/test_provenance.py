@@ -13,11 +13,12 @@ from pathlib import Path
 import pytest
 import torch
 
+from gisd.agents.methods import build_agent
 from gisd.downstream import DownstreamConfig
 from gisd.downstream.hierarchical import Downstream, SkillRun
 from gisd.training import provenance
 from gisd.training.config import preset
-from gisd.training.trainer import Trainer, build_agent
+from gisd.training.trainer import Trainer
 
 ROOT = Path(__file__).resolve().parents[1]
 FIELDS = {

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from gisd.agents.methods import build_agent
 from gisd.cli import main
 from gisd.downstream import Downstream, DownstreamConfig, HighLevelSAC, build_high_level
 from gisd.downstream.figures import goal_pair_skills, invariant_start, plot_goal_pair_skills
@@ -20,7 +21,6 @@ from gisd.envs.quadruped import C2, GOAL_RADIUS, GOAL_RANGE, SKILL_IRREPS
 from gisd.groups import FourierSpace
 from gisd.training import checkpoint as ckpt
 from gisd.training.config import preset
-from gisd.training.trainer import build_agent
 
 torch.set_num_threads(1)
 s = C2.element(flip=1)

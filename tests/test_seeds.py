@@ -6,12 +6,12 @@ import copy
 import pytest
 import torch
 
+from gisd.agents.methods import build_agent
 from gisd.agents.seeds import seed_state, stack_agents
 from gisd.agents.symmetry import agent_symmetry_errors
 from gisd.envs import make, symmetry_of
 from gisd.groups import FourierSpace
 from gisd.training.config import preset
-from gisd.training.trainer import build_agent
 
 ENV = make("arena")
 SYM = symmetry_of(ENV)

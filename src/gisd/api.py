@@ -84,8 +84,8 @@ class SkillPolicy:
     """
 
     def __init__(self, run_dir, device: str = "cpu"):
+        from gisd.agents.methods import skill_space
         from gisd.evaluation.evaluate import load_run_state, spaces_of
-        from gisd.training.trainer import skill_space
 
         loaded = load_run_state(run_dir, device)
         self.config, self._agent, self.folder = loaded.cfg, loaded.agent, Path(run_dir)
@@ -93,7 +93,7 @@ class SkillPolicy:
         obs_shape, _, self.symmetry = spaces_of(self.config.env)
         self._obs_shape = tuple(obs_shape)
         self.group = self.symmetry.group if self.symmetry is not None else None
-        self.skill_space = skill_space(self.config, self.symmetry) if self.config.algo == "gisd" else None
+        self.skill_space = skill_space(self.config, self.symmetry)
         self.skill_dim = self._agent.skill_dim
         for p in self._agent.parameters():
             p.requires_grad_(False)

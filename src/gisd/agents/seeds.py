@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import torch
 
-from gisd.agents.networks import MemberTrunks, SkillCritic, first_twin_gate
+from gisd.agents.networks import MemberTrunks, SkillCritic
+from gisd.agents.pe_sac import first_twin_gate
 from gisd.agents.skill_discovery import SkillAgent
 from gisd.nn.members import stack_members
 

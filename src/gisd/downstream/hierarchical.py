@@ -320,8 +320,8 @@ class SkillRun:
 
 def load_skill_run(run_dir, device: torch.device) -> SkillRun:
     """The skill policy of a run folder (its newest readable checkpoint), frozen."""
+    from gisd.agents.methods import skill_space
     from gisd.evaluation.evaluate import load_run_state, spaces_of
-    from gisd.training.trainer import skill_space
 
     loaded = load_run_state(run_dir, str(device))
     symmetry = spaces_of(loaded.cfg.env)[2]

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from gisd.agents.methods import method_of
 from gisd.envs import declared, make
 from gisd.envs.vector import make_vector
 from gisd.errors import UserError
@@ -71,7 +72,8 @@ def check_same_spaces(trained_on: str, env_name: str) -> None:
 
 def load_run_state(run_dir, device: str = "cpu") -> LoadedRun:
     """Validate a run folder and restore its agent from the newest readable checkpoint (networks only, no buffer)."""
-    from gisd.training.trainer import build_agent, resolve_device
+    from gisd.agents.methods import build_agent
+    from gisd.training.trainer import resolve_device
 
     run = Path(run_dir)
     if not run.exists():
@@ -208,7 +210,7 @@ def evaluate_run(
         "env_steps": loaded.env_steps,
         "env": env_name,
         "algo": cfg.algo,
-        "policy": cfg.policy if cfg.algo == "gisd" else None,
+        "policy": method_of(cfg).variant,
         "skills": skills,
         "skill_dim": agent.skill_dim,
         "seed": {"skills": skill_seed, "start": env_seed},
@@ -275,8 +277,6 @@ def orbit_summary(o: dict) -> dict:
 def method_name(cfg: Config) -> str:
     """`metra`, or `gisd-<policy>` (equivariant, partial or plain SAC), with `[irreps]` when the skills' frequency
     mask is not the one of the environment's GISD preset (e.g. `gisd-equivariant[trivial,rot1]`)."""
-    if cfg.algo != "gisd":
-        return cfg.algo
-    name = f"gisd-{cfg.policy}"
-    default = PRESETS.get(default_preset_for(cfg.env, "gisd") or "", {}).get("irreps")
-    return name if not cfg.irreps or cfg.irreps == default else f"{name}[{cfg.irreps}]"
+    method = method_of(cfg)
+    default = PRESETS.get(default_preset_for(cfg.env, method.name) or "", {}).get("irreps")
+    return method.label(cfg, default)

@@ -33,6 +33,7 @@ import copy
 import numpy as np
 import torch
 
+from gisd.agents.methods import method_of, skill_space
 from gisd.envs.vector import make_vector
 from gisd.errors import UserError
 from gisd.nn import tanh_gaussian_sample
@@ -46,10 +47,9 @@ def orbit_skill_representation(cfg, symmetry, skill_dim: int):
     """How g acts on the agent's skills: GISD's Fourier space, or for METRA the one GISD would use there."""
     if symmetry is None:
         raise UndefinedOrbitError(f"{cfg.env} declares no symmetry: skill orbits are undefined")
-    if cfg.algo == "gisd":
-        from gisd.training.trainer import skill_space
-
-        return skill_space(cfg, symmetry).representation
+    space = skill_space(cfg, symmetry)
+    if space is not None:  # GISD's own
+        return space.representation
     rep = symmetry.skill_space.representation
     if rep.size != skill_dim:
         raise UndefinedOrbitError(
@@ -151,7 +151,7 @@ def orbit_consistency(
         "defined": True,
         "env": env_name,
         "algo": cfg.algo,
-        "policy": cfg.policy if cfg.algo == "gisd" else None,
+        "policy": method_of(cfg).variant,
         "group": symmetry.group.name,
         "elements": [repr(g) for g in elements],
         "skills": n,

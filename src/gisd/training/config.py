@@ -29,6 +29,29 @@ ARCHITECTURE_FIELDS = ("actor_activation", "init", "log_std", "terminal_last_ste
 them was made by networks of another shape, which this version cannot load or continue."""
 
 
+POSITIVE_COUNTS = (
+    "steps",
+    "num_envs",
+    "grad_steps",
+    "batch_size",
+    "buffer_size",
+    "skill_dim",
+    "eval_every",
+    "eval_skills",
+    "checkpoint_every",
+    "keep_checkpoints",
+)
+FINITE_NUMBERS = (
+    "lr",
+    "tau",
+    "alpha_init",
+    "dual_lam_init",
+    "dual_slack",
+    "target_entropy_scale",
+    "partial_gate_tolerance",
+)
+
+
 @dataclass
 class Config:
     """Everything that defines a run. Saved as `config.json` in the run folder."""
@@ -119,6 +142,8 @@ class Config:
     progress: bool = True
 
     def validate(self) -> None:
+        """UserError naming the first field that is out of its range."""
+        from gisd.agents.methods import method_of
         from gisd.envs import ENVS, env_id
 
         if self.env not in ENVS:
@@ -126,10 +151,12 @@ class Config:
                 env_id(self.env)
             except ValueError as exc:
                 raise UserError(str(exc)) from None
-        if self.algo not in ("metra", "gisd"):
-            raise UserError(f"unknown algorithm {self.algo!r}; valid: metra, gisd")
-        if self.policy not in ("equivariant", "partial", "plain"):
-            raise UserError(f"unknown policy {self.policy!r}; valid: equivariant, partial, plain")
+        method_of(self).check(self)
+        self._check_choices()
+        self._check_counts()
+        self._check_numbers()
+
+    def _check_choices(self) -> None:
         if self.constraint not in ("mean", "sum"):
             raise UserError(f"unknown constraint {self.constraint!r}; valid: mean, sum")
         if self.precision not in ("fp32", "bf16"):
@@ -140,23 +167,9 @@ class Config:
         for name in ("terminal_last_step", "eval_at_start", "progress"):
             if not isinstance(getattr(self, name), bool):
                 raise UserError(f"{name} must be true or false, got {getattr(self, name)!r}")
-        if self.algo == "gisd" and self.normalize_obs == "preset":
-            raise UserError(
-                "normalize_obs=preset breaks GISD's equivariance (METRA's statistics are not invariant "
-                "under the group); use normalize_obs=orbit, the orbit-averaged statistics, or none"
-            )
-        for name in (
-            "steps",
-            "num_envs",
-            "grad_steps",
-            "batch_size",
-            "buffer_size",
-            "skill_dim",
-            "eval_every",
-            "eval_skills",
-            "checkpoint_every",
-            "keep_checkpoints",
-        ):
+
+    def _check_counts(self) -> None:
+        for name in POSITIVE_COUNTS:
             if getattr(self, name) < 1:
                 raise UserError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.threads < 0:
@@ -167,15 +180,11 @@ class Config:
             widths = getattr(self, name)
             if not widths or any(h < 1 for h in widths):
                 raise UserError(f"{name} must be a non-empty list of positive widths, got {widths}")
-        for name in (
-            "lr",
-            "tau",
-            "alpha_init",
-            "dual_lam_init",
-            "dual_slack",
-            "target_entropy_scale",
-            "partial_gate_tolerance",
-        ):
+        if not 0 <= self.seed < 2**32:
+            raise UserError(f"seed must be in [0, 2^32), got {self.seed}")
+
+    def _check_numbers(self) -> None:
+        for name in FINITE_NUMBERS:
             value = getattr(self, name)
             if not math.isfinite(value):
                 raise UserError(f"{name} must be a finite number, got {value}")
@@ -186,8 +195,6 @@ class Config:
             raise UserError(f"tau must be <= 1 (a Polyak rate), got {self.tau}")
         if self.dual_slack < 0:
             raise UserError(f"dual_slack must be >= 0, got {self.dual_slack}")
-        if not 0 <= self.seed < 2**32:
-            raise UserError(f"seed must be in [0, 2^32), got {self.seed}")
         if not 0 <= self.discount < 1:
             raise UserError(f"discount must be in [0, 1), got {self.discount}")
 

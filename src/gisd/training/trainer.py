@@ -37,13 +37,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from gisd.agents.networks import NetworkStyle, build_networks, orbit_averaged_statistics
-from gisd.agents.skill_discovery import NonFiniteError, SkillAgent, check_finite
+from gisd.agents.methods import build_agent
+from gisd.agents.skill_discovery import NonFiniteError, check_finite
 from gisd.envs import ENVS, declared, env_id
 from gisd.envs.vector import make_vector
 from gisd.errors import UserError
 from gisd.evaluation.coverage import coverage, dead_ends_reached, evaluation_skill_seed, region_coverage
-from gisd.groups import FourierSpace
 from gisd.runs.lock import hold
 from gisd.training import checkpoint as ckpt
 from gisd.training import provenance
@@ -92,69 +91,6 @@ def resolve_device(name: str) -> torch.device:
     if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
         raise UserError(f"device {name!r} asked for, but this machine has {torch.cuda.device_count()} CUDA device(s)")
     return dev
-
-
-def skill_space(cfg: Config, symmetry) -> FourierSpace | None:
-    """GISD's Fourier skill space (the frequency mask), or None for METRA."""
-    if cfg.algo != "gisd":
-        return None
-    if symmetry is None:
-        raise UserError(f"GISD needs an environment that declares a symmetry; {cfg.env} declares none")
-    try:
-        return FourierSpace.from_spec(symmetry.group, cfg.irreps or symmetry.skill_irreps)
-    except ValueError as exc:
-        raise UserError(str(exc)) from None
-
-
-def normalizer_stats(cfg: Config, symmetry):
-    if cfg.normalize_obs == "none":
-        return None
-    from gisd.envs.statistics import observation_statistics
-
-    mean, std = observation_statistics(cfg.env, cfg.obs_stats)
-    if cfg.normalize_obs == "orbit":
-        if symmetry is None or symmetry.obs_rep is None:
-            raise UserError("orbit-averaged normalisation needs an environment with a vector observation symmetry")
-        mean, std = orbit_averaged_statistics(mean, std, symmetry.obs_rep)
-    return mean, std
-
-
-def build_agent(cfg: Config, obs_shape, action_dim: int, symmetry, device: torch.device) -> SkillAgent:
-    space = skill_space(cfg, symmetry)
-    if cfg.algo == "gisd" and cfg.policy != "plain" and symmetry is None:
-        raise UserError(f"an {cfg.policy} policy needs an environment that declares a symmetry")
-    skill_dim = space.dim if space is not None else cfg.skill_dim
-    phi, actor, critic = build_networks(
-        obs_shape=obs_shape,
-        action_dim=action_dim,
-        skill_dim=skill_dim,
-        hidden=tuple(cfg.hidden),
-        algo=cfg.algo,
-        policy=cfg.policy,
-        symmetry=symmetry,
-        skill_rep=space.representation if space is not None else None,
-        normalizer_stats=normalizer_stats(cfg, symmetry),
-        free_hidden=tuple(cfg.partial_free_hidden),
-        gate_tolerance=cfg.partial_gate_tolerance,
-        style=NetworkStyle(actor_activation=cfg.actor_activation, init=cfg.init, log_std=cfg.log_std),
-    )
-    return SkillAgent(
-        phi,
-        actor,
-        critic,
-        action_dim=action_dim,
-        skill_dim=skill_dim,
-        lr=cfg.lr,
-        discount=cfg.discount,
-        tau=cfg.tau,
-        alpha_init=cfg.alpha_init,
-        target_entropy=-cfg.target_entropy_scale * action_dim,
-        dual_lam_init=cfg.dual_lam_init,
-        dual_slack=cfg.dual_slack,
-        constraint=cfg.constraint,
-        device=device,
-        precision=cfg.precision,
-    )
 
 
 class MetricsLog:
