@@ -57,7 +57,9 @@ def main(out: Path) -> None:
     for name, flags in RUNS.items():
         run = out / name
         cmd = [sys.executable, "-m", "gisd.cli", "train", *flags, "--seed", "0", "--out", str(run), "--no-progress"]
-        subprocess.run([*cmd, "--set", *SETTINGS], check=True, capture_output=True)
+        done = subprocess.run([*cmd, "--set", *SETTINGS], capture_output=True, text=True)
+        if done.returncode != 0:
+            sys.exit(f"{name}: training failed (exit {done.returncode}):\n{done.stderr[-2000:]}")
         newest = max(run.glob("ckpt_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
         agent = torch.load(newest, map_location="cpu", weights_only=False)["agent"]
         print(f"{name}: agent {state_hash(agent)} metrics {metrics_hash(run / 'metrics.csv')}")

@@ -27,6 +27,8 @@ import torch
 from torch import nn
 
 from gisd.agents.networks import (
+    ACTOR_INPUTS,
+    CRITIC_INPUTS,
     METRA_STYLE,
     EquivariantActor,
     InvariantCritic,
@@ -37,6 +39,8 @@ from gisd.agents.networks import (
     PlainCritic,
     SkillActor,
     SkillCritic,
+    input_representation,
+    input_size,
     make_trunk,
     orbit_averaged_statistics,
     twin_critic,
@@ -44,7 +48,7 @@ from gisd.agents.networks import (
 from gisd.agents.pe_sac import PartialActor, PartialCritic, first_twin_gate
 from gisd.agents.skill_discovery import SkillAgent
 from gisd.errors import UserError
-from gisd.groups import FourierSpace, Representation, direct_sum
+from gisd.groups import FourierSpace, Representation
 
 
 # ------------------------------------------------------------------ SAC variants
@@ -183,15 +187,17 @@ class Method:
         def actor():
             t = trunk(policy.symmetric)
             if not policy.symmetric:
-                return SkillActor(t, PlainActor(t.out_dim + skill_dim, action_dim, hidden, style))
-            in_rep = direct_sum([t.out_rep, skill_rep])
+                size = input_size(ACTOR_INPUTS, obs=t.out_dim, skill=skill_dim)
+                return SkillActor(t, PlainActor(size, action_dim, hidden, style))
+            in_rep = input_representation(ACTOR_INPUTS, obs=t.out_rep, skill=skill_rep)
             return SkillActor(t, policy.actor_head(in_rep, symmetry.action_rep, hidden, cfg, style))
 
         def critic():
             t = trunk(policy.symmetric)
             if not policy.symmetric:
-                return SkillCritic(t, PlainCritic(t.out_dim + skill_dim + action_dim, hidden, style))
-            in_rep = direct_sum([t.out_rep, skill_rep, symmetry.action_rep])
+                size = input_size(CRITIC_INPUTS, obs=t.out_dim, skill=skill_dim, action=action_dim)
+                return SkillCritic(t, PlainCritic(size, hidden, style))
+            in_rep = input_representation(CRITIC_INPUTS, obs=t.out_rep, skill=skill_rep, action=symmetry.action_rep)
             return SkillCritic(t, policy.critic_head(in_rep, hidden, cfg, style))
 
         pi, q = actor(), twin_critic(critic)

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from gisd.groups import Representation
+from gisd.groups import Representation, direct_sum
 from gisd.nn import EquivariantGaussianPolicy, EquivariantMLP, FlipEquivariantCNN, InvariantMLP, PixelEncoder
 from gisd.nn.members import MemberLinear, init_linear, stack_members, unstack_members
 from gisd.nn.policy import LOG_STDS, bound_log_std
@@ -273,6 +273,21 @@ def split_twin(critic: nn.Module) -> list[nn.Module]:
     return [type(critic)(copy.deepcopy(t), head) for t, head in zip(trunks, unstack_members(critic.head))]
 
 
+ACTOR_INPUTS = ("obs", "skill")
+CRITIC_INPUTS = ("obs", "skill", "action")
+"""The parts of the actor's and the critics' inputs, in the order they are concatenated: the input
+representation of a symmetric network is the direct sum of theirs in the same order (`input_representation`)."""
+
+
+def input_representation(parts: tuple[str, ...], **reps: Representation) -> Representation:
+    """ρ_in of a network reading `parts` (e.g. obs ⊕ skill ⊕ action), in their concatenation order."""
+    return direct_sum([reps[name] for name in parts])
+
+
+def input_size(parts: tuple[str, ...], **sizes: int) -> int:
+    return sum(sizes[name] for name in parts)
+
+
 class SkillActor(nn.Module):
     """π(a | s, z) over an observation trunk: the skill is concatenated to the trunk's features."""
 
@@ -281,7 +296,8 @@ class SkillActor(nn.Module):
         self.trunk, self.head = trunk, head
 
     def inputs(self, obs, z):
-        return torch.cat([self.trunk(obs), z], dim=-1)
+        parts = {"obs": self.trunk(obs), "skill": z}
+        return torch.cat([parts[name] for name in ACTOR_INPUTS], dim=-1)
 
     def forward(self, obs, z):
         return self.head(self.inputs(obs, z))
@@ -306,7 +322,8 @@ class SkillCritic(nn.Module):
         return x if self.seeds is None else x.repeat_interleave(2, dim=0)
 
     def inputs(self, obs, z, a):
-        return self.to_twins(member_cat([self.trunk(obs), z, a]))
+        parts = {"obs": self.trunk(obs), "skill": z, "action": a}
+        return self.to_twins(member_cat([parts[name] for name in CRITIC_INPUTS]))
 
     def forward(self, obs, z, a):
         return self.head(self.inputs(obs, z, a))

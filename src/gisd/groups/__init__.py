@@ -1,5 +1,6 @@
 """Finite groups, their real representations and the group Fourier transform (no RL in here)."""
 
+from gisd.groups.constructions import regular_representation, signed_permutation_representation
 from gisd.groups.fourier import (
     FourierSpace,
     fourier_energy,
@@ -9,14 +10,7 @@ from gisd.groups.fourier import (
     parse_irreps,
 )
 from gisd.groups.group import CyclicGroup, DihedralGroup, GroupElement, PlanarGroup
-from gisd.groups.representation import (
-    Irrep,
-    Representation,
-    direct_sum,
-    irreps,
-    regular_representation,
-    signed_permutation_representation,
-)
+from gisd.groups.representation import Irrep, Representation, direct_sum, irreps
 
 __all__ = [
     "CyclicGroup",

@@ -7,8 +7,13 @@ the element r^k s is the mirror across the line at angle πk/N.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
+
+import numpy as np
+
+from gisd.groups import representation
 
 
 @dataclass(frozen=True)
@@ -113,12 +118,49 @@ class PlanarGroup:
     def __len__(self) -> int:
         return self.order
 
+    def spanning_words(self) -> list[tuple[GroupElement, GroupElement, GroupElement]]:
+        """A breadth-first spanning tree of the Cayley graph: (element, parent, generator), parent·generator =
+        element, every element but the identity once, parents before children."""
+        seen = {self.identity}
+        order = []
+        frontier = [self.identity]
+        while frontier:
+            nxt = []
+            for parent in frontier:
+                for gen in self.generators:
+                    child = parent * gen
+                    if child not in seen:
+                        seen.add(child)
+                        order.append((child, parent, gen))
+                        nxt.append(child)
+            frontier = nxt
+        return order
+
+    def per_generator(self, values, what: str) -> list:
+        """One value per generator, in `generators` order, from a sequence in that order or a mapping
+        generator -> value; ValueError naming `what` when a generator is missing or unknown."""
+        if isinstance(values, Mapping):
+            unknown = [g for g in values if g not in self.generators]
+            if unknown:
+                raise ValueError(
+                    f"{what}: {unknown!r} are not generators of {self.name} (generators: {list(self.generators)!r})"
+                )
+            missing = [g for g in self.generators if g not in values]
+            if missing:
+                raise ValueError(f"{what}: no value for generator(s) {missing!r} of {self.name}")
+            return [values[g] for g in self.generators]
+        values = list(values)
+        if len(values) != len(self.generators):
+            raise ValueError(
+                f"{what}: {self.name} has {len(self.generators)} generator(s) {list(self.generators)!r}, "
+                f"got {len(values)} value(s)"
+            )
+        return values
+
     # Representations live in their own module; these are the group's entry points to them.
     def irreps(self):
         """Every real irreducible representation, trivial first, ordered by frequency."""
-        from gisd.groups.representation import irreps
-
-        return irreps(self)
+        return representation.irreps(self)
 
     def irrep(self, frequency: int, kind: str | None = None):
         """The irrep of the given frequency (see `irreps` for the names of the 1-D ones)."""
@@ -135,9 +177,12 @@ class PlanarGroup:
         return self.irreps()[0]
 
     def regular_representation(self):
-        from gisd.groups.representation import regular_representation
+        """The left regular representation on R^|G|: ρ(g) e_h = e_{gh}."""
+        return representation.Representation(self, perms=self.cayley_table(), name="regular")
 
-        return regular_representation(self)
+    def cayley_table(self) -> np.ndarray:
+        """(|G|, |G|) indices: row g, column h holds the index of g·h."""
+        return np.array([[(g * h).index for h in self.elements] for g in self.elements], dtype=np.int64)
 
 
 def CyclicGroup(n: int) -> PlanarGroup:

@@ -9,51 +9,16 @@ equivariant layers use that structure to stay as cheap as plain ones.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from gisd.groups.group import GroupElement, PlanarGroup
+if TYPE_CHECKING:  # annotations only: the group module builds its representations from this one
+    from gisd.groups.group import GroupElement, PlanarGroup
 
 ATOL = 1e-9
-
-
-def _words(group: PlanarGroup) -> list[tuple[GroupElement, GroupElement, GroupElement]]:
-    """A breadth-first spanning tree of the Cayley graph: (element, parent, generator), parent·generator = element."""
-    seen = {group.identity}
-    order = []
-    frontier = [group.identity]
-    while frontier:
-        nxt = []
-        for parent in frontier:
-            for gen in group.generators:
-                child = parent * gen
-                if child not in seen:
-                    seen.add(child)
-                    order.append((child, parent, gen))
-                    nxt.append(child)
-        frontier = nxt
-    return order
-
-
-def _generator_list(group: PlanarGroup, per_generator, what: str) -> list:
-    if isinstance(per_generator, Mapping):
-        unknown = [g for g in per_generator if g not in group.generators]
-        if unknown:
-            raise ValueError(
-                f"{what}: {unknown!r} are not generators of {group.name} (generators: {list(group.generators)!r})"
-            )
-        missing = [g for g in group.generators if g not in per_generator]
-        if missing:
-            raise ValueError(f"{what}: no value for generator(s) {missing!r} of {group.name}")
-        return [per_generator[g] for g in group.generators]
-    values = list(per_generator)
-    if len(values) != len(group.generators):
-        raise ValueError(
-            f"{what}: {group.name} has {len(group.generators)} generator(s) {list(group.generators)!r}, got {len(values)} value(s)"
-        )
-    return values
 
 
 class Representation:
@@ -109,7 +74,7 @@ class Representation:
 
         Raises ValueError when the matrices are not orthogonal or do not satisfy the group's relations.
         """
-        mats = [np.asarray(m, dtype=np.float64) for m in _generator_list(group, generator_matrices, name)]
+        mats = [np.asarray(m, dtype=np.float64) for m in group.per_generator(generator_matrices, name)]
         n = mats[0].shape[0] if mats else 1
         for gen, m in zip(group.generators, mats):
             if m.shape != (n, n):
@@ -117,7 +82,7 @@ class Representation:
         out = np.zeros((group.order, n, n))
         out[0] = np.eye(n)
         by_gen = dict(zip(group.generators, mats))
-        for child, parent, gen in _words(group):
+        for child, parent, gen in group.spanning_words():
             out[child.index] = out[parent.index] @ by_gen[gen]
         return cls(group, out, name=name)
 
@@ -392,44 +357,6 @@ def _block_diag(blocks: Sequence[np.ndarray]) -> np.ndarray:
         out[i : i + b.shape[0], i : i + b.shape[0]] = b
         i += b.shape[0]
     return out
-
-
-def regular_representation(group: PlanarGroup) -> Representation:
-    """The left regular representation on R^|G|: ρ(g) e_h = e_{gh}."""
-    perms = np.array([[(g * h).index for h in group.elements] for g in group.elements], dtype=np.int64)
-    return Representation(group, perms=perms, name="regular")
-
-
-def signed_permutation_representation(
-    group: PlanarGroup,
-    generators: Mapping[GroupElement, tuple[Sequence[int], Sequence[float]]]
-    | Sequence[tuple[Sequence[int], Sequence[float]]],
-    name: str = "signed_perm",
-) -> Representation:
-    """A representation given, for each generator, by (perm, signs): ρ(gen) e_j = signs[j] e_{perm[j]}.
-
-    This is how a robot's joints transform: coordinate j moves to perm[j], multiplied by signs[j].
-    """
-    pairs = _generator_list(group, generators, name)
-    sizes = set()
-    mats = []
-    for gen, (perm, signs) in zip(group.generators, pairs):
-        perm, signs = list(perm), list(signs)
-        if len(perm) != len(signs):
-            raise ValueError(
-                f"{name}: generator {gen!r} has a permutation of length {len(perm)} but {len(signs)} signs"
-            )
-        if sorted(perm) != list(range(len(perm))):
-            raise ValueError(f"{name}: for generator {gen!r}, {perm} is not a permutation of 0..{len(perm) - 1}")
-        if any(s not in (1, -1) for s in signs):
-            raise ValueError(f"{name}: signs for generator {gen!r} must be ±1, got {signs}")
-        sizes.add(len(perm))
-        m = np.zeros((len(perm), len(perm)))
-        m[perm, np.arange(len(perm))] = signs
-        mats.append(m)
-    if len(sizes) > 1:
-        raise ValueError(f"{name}: the generators' permutations have different lengths {sorted(sizes)}")
-    return Representation.from_generators(group, mats, name=name)
 
 
 # -------------------------------------------------------------------- decomposition

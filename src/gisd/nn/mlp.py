@@ -67,7 +67,7 @@ class EquivariantMLP(nn.Module):
     :param rep_out: the output representation (any; no activation is applied to the output).
     :param hidden: hidden widths (multiples of |G|, made regular) or permutation representations.
     :param activation: a pointwise activation module class (or zero-argument factory).
-    :param init, out_init: the hidden and output layers' initialisation (`gisd.nn.linear.INITS`).
+    :param init, out_init: the hidden and output layers' initialisation (`gisd.nn.commutant.INITS`).
     :param members: E independent networks in one (`gisd.nn.members`).
     """
 
@@ -161,7 +161,7 @@ class InvariantMLP(nn.Module):
     :param out_dim: number of invariant outputs.
     :param hidden: hidden widths (multiples of |G|) or regular representations; with no hidden layer the
         output is the invariant part of a linear map of the input.
-    :param init, out_init: the hidden and output layers' initialisation (`gisd.nn.linear.INITS`).
+    :param init, out_init: the hidden and output layers' initialisation (`gisd.nn.commutant.INITS`).
     :param members: E independent networks in one (`gisd.nn.members`).
     """
 

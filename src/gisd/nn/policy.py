@@ -75,7 +75,7 @@ class EquivariantGaussianPolicy(nn.Module):
     :param action_rep: ρ_A; must be a signed permutation (see the ValueError for why).
     :param hidden: hidden widths (multiples of |G|).
     :param activation: the trunk's pointwise activation (METRA's policy: tanh).
-    :param init, out_init: the trunk's and the heads' initialisation (`gisd.nn.linear.INITS`).
+    :param init, out_init: the trunk's and the heads' initialisation (`gisd.nn.commutant.INITS`).
     :param log_std: one of `LOG_STDS`.
     :param members: E independent policies in one (`gisd.nn.members`).
     """
