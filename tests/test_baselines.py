@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gisd.cli import main
-from gisd.envs import ENVS
+from gisd.envs import SPECS, EnvSpec
 from gisd.envs.arena import arena_symmetry
 from gisd.errors import UserError
 from gisd.evaluation.baselines import follow_waypoints, reference_coverage, rollout, scripted_coverage
@@ -84,7 +84,7 @@ def undefined_env(request, monkeypatch):
     cls, reason = request.param
     gid = f"gisd-test/{cls.__name__}-v0"
     gym.register(id=gid, entry_point=cls, max_episode_steps=10, disable_env_checker=True)
-    monkeypatch.setitem(ENVS, "undefined", (gid, "", 10))
+    monkeypatch.setitem(SPECS, "undefined", EnvSpec("undefined", gid, cls, 10))
     yield "undefined", reason
     gym.registry.pop(gid)
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from gisd.cli import main
-from gisd.envs import ENVS
+from gisd.envs import SPECS, EnvSpec
 from gisd.envs.ant import AntEnv, ant_action_representation, ant_state_representation, ant_symmetry, xy_representation
 from gisd.envs.ant_multigoals import AntMultiGoalsEnv
 from gisd.envs.checker import check_symmetry
@@ -256,7 +256,7 @@ def broken_env_name(monkeypatch):
     state = (state[0], [1 if i in ankles else sign for i, sign in enumerate(state[1])])
     action = (action[0], [1] * 8)
     gym.register(id="gisd-test/UnsignedAnt-v0", entry_point=lambda: broken_ant(state, action), max_episode_steps=200)
-    monkeypatch.setitem(ENVS, "unsigned-ant", ("gisd-test/UnsignedAnt-v0", "", 200))
+    monkeypatch.setitem(SPECS, "unsigned-ant", EnvSpec("unsigned-ant", "gisd-test/UnsignedAnt-v0", "", 200))
     yield "unsigned-ant"
     gym.registry.pop("gisd-test/UnsignedAnt-v0")
 

@@ -31,7 +31,7 @@ from hypothesis import strategies as st
 
 from gisd import commands
 from gisd.cli import build_parser, main
-from gisd.envs import ENVS
+from gisd.envs import SPECS
 from gisd.training.config import PRESETS, Config, preset
 from gisd.training.trainer import Trainer
 
@@ -67,7 +67,7 @@ LONG_WORK = {
     "train": [("gisd.training.trainer", "Trainer.collect_epoch")],
     "eval": [("gisd.evaluation.evaluate", "rollout_skills")],
     "report": [("gisd.evaluation.evaluate", "rollout_skills")],
-    "downstream": [("gisd.downstream.hierarchical", "Downstream.collect_epoch")],
+    "downstream": [("gisd.downstream.run", "Downstream.collect_epoch")],
     "sweep": [("gisd.sweep", "run_sweep")],
     "check-symmetry": [("gisd.envs.checker", "check_symmetry")],  # run for real when small, see `bounded`
     "baseline": [("gisd.evaluation.baselines", "rollout")],
@@ -157,7 +157,7 @@ FLOATS = st.sampled_from(["0", "-1", "1e-9", "0.5", "1e30", "nan", "inf", "-inf"
 GARBAGE = st.text(alphabet=st.characters(codec="utf-8", exclude_categories=["Cs"]), max_size=12)
 IRREPS = st.sampled_from(["rot1", "rot2", "trivial", "flip", "trivial,flip,trivial,flip", "rot1,rot1", "bogus", ""])
 DEVICES = st.sampled_from(["cpu", "auto", "cuda", "cuda:7", "tpu", "meta", ""])
-ENV_NAMES = st.sampled_from([*ENVS, "gisd/Ant-v0", "CartPole-v1", "bogus"])
+ENV_NAMES = st.sampled_from([*SPECS, "gisd/Ant-v0", "CartPole-v1", "bogus"])
 
 
 def mostly(valid, garbage=GARBAGE):

@@ -34,7 +34,7 @@ from gisd.envs.ant_multigoals import multigoal_symmetry
 from gisd.errors import UserError
 from gisd.groups import FourierSpace
 from gisd.nn import act, tanh_gaussian_log_prob
-from gisd.training import checkpoint as ckpt
+from gisd.runs import checkpoint as ckpt
 
 torch.set_num_threads(1)
 
@@ -317,7 +317,7 @@ def test_the_group_maps_the_trained_quadrant_onto_its_orbit():
 def test_quadruped_goal_runs_over_a_pixel_skill_run(tmp_path):
     """A fake (untrained) pixel skill run: one short epoch through pixels, the dict buffer and an update."""
     from gisd.agents.methods import build_agent
-    from gisd.training import checkpoint as ckpt
+    from gisd.runs import checkpoint as ckpt
     from gisd.training.config import preset
 
     cfg = preset("quadruped-gisd").override(hidden=(16, 16), device="cpu")
@@ -534,7 +534,7 @@ def test_downstream_resume_refuses_another_config_and_continues_a_stopped_run(
         raise AssertionError("a refused --resume loaded the skills")
 
     with monkeypatch.context() as m:
-        m.setattr("gisd.downstream.hierarchical.load_skill_run", no_work)
+        m.setattr("gisd.downstream.run.load_skill_run", no_work)
         for extra, field in (
             (["--k", "10"], "k"),
             (["--set", "hidden=32,32"], "hidden"),

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from gisd.envs import ENVS, make
+from gisd.envs import make, spec_of
 from gisd.envs.arena import (
     EPISODE_STEPS,
     HALF_WIDTH,
@@ -164,7 +164,7 @@ def test_cell_coverage_counts_free_cells_only():
 def test_gymnasium_api():
     check_env(PlanarArenaEnv(), skip_render_check=True)
     env = make("arena")
-    assert env.spec.max_episode_steps == EPISODE_STEPS == ENVS["arena"][2]
+    assert env.spec.max_episode_steps == EPISODE_STEPS == spec_of("arena").horizon
     obs, info = env.reset(seed=0)
     assert np.abs(obs).max() <= 0.1 and np.array_equal(obs, info["xy"])
     clipped, _, _, _, _ = env.step(np.array([5.0, -3.0]))

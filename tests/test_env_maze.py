@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from gisd.envs import ENVS, make
+from gisd.envs import make, spec_of
 from gisd.envs.arena import arena_symmetry, free_cells, inside_wall, point_mass_move
 from gisd.envs.checker import check_symmetry
 from gisd.envs.maze import (
@@ -76,7 +76,7 @@ def test_every_cell_is_reachable_and_every_dead_end_is_well_within_the_horizon()
         max(dist[c] for c in dist if x0 <= c[0] < x1 and y0 <= c[1] < y1) for x0, x1, y0, y1 in DEAD_ENDS.astype(int)
     ]
     assert max(far_ends) <= 0.6 * EPISODE_STEPS  # 63 to 93 steps: reachable at full speed with room to spare
-    assert ENVS["maze"][2] == EPISODE_STEPS <= 200
+    assert spec_of("maze").horizon == EPISODE_STEPS <= 200
 
 
 def wall_adjacent_states(rng) -> np.ndarray:

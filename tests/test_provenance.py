@@ -16,7 +16,7 @@ import torch
 from gisd.agents.methods import build_agent
 from gisd.downstream import DownstreamConfig
 from gisd.downstream.hierarchical import Downstream, SkillRun
-from gisd.training import provenance
+from gisd.runs import provenance
 from gisd.training.config import preset
 from gisd.training.trainer import Trainer
 

@@ -19,7 +19,7 @@ from gisd.envs import make
 from gisd.envs.checker import check_symmetry
 from gisd.envs.quadruped import C2, GOAL_RADIUS, GOAL_RANGE, SKILL_IRREPS
 from gisd.groups import FourierSpace
-from gisd.training import checkpoint as ckpt
+from gisd.runs import checkpoint as ckpt
 from gisd.training.config import preset
 
 torch.set_num_threads(1)

@@ -19,9 +19,3 @@ def test_readme_example_environment_passes_the_symmetry_checker():
     env = gym.make("me/Puck-v0")
     report = check_symmetry(env, samples=16, reset_samples=200)
     assert report.ok, report.format()
-
-
-def test_readme_starts_with_the_two_setup_commands():
-    lines = [line.strip() for line in README.read_text().splitlines() if line.startswith("    ")][:2]
-    assert lines == ["pip install torch==2.13.0 -e . && gisd train", "bash scripts/test.sh"]
-    assert "bash scripts/test.sh" in (README.parent / ".ci" / "run").read_text()

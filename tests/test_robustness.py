@@ -30,7 +30,7 @@ import torch
 
 from gisd.cli import main
 from gisd.errors import UserError
-from gisd.training import checkpoint as ckpt
+from gisd.runs import checkpoint as ckpt
 
 torch.set_num_threads(1)
 
@@ -65,7 +65,8 @@ HOOKED = r"""
 import io, sys, time
 from pathlib import Path
 from gisd import cli
-from gisd.training import checkpoint, trainer
+from gisd.runs import checkpoint
+from gisd.training import trainer
 
 point, epoch = sys.argv[1], int(sys.argv[2])
 

@@ -267,3 +267,19 @@ def test_without_ray_installed_the_error_says_how_to_install_it(tmp_path, capsys
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
     assert main(sweep_args(tmp_path, ("metra",), (0,), "--ray", "127.0.0.1:6379", *TINY)) == 2
     assert "pip install 'gisd[ray]'" in capsys.readouterr().err
+
+
+def test_two_sweeps_never_pin_runs_to_the_same_cores(tmp_path):
+    from gisd.sweep.local import claim_cores
+
+    first, first_files = claim_cores(1, [0, 1], tmp_path)
+    second, second_files = claim_cores(1, [0, 1], tmp_path)
+    assert first == [0] and second == [1]
+    assert claim_cores(1, [0, 1], tmp_path) == ([], [])  # both taken: the third sweep does not pin
+    assert claim_cores(2, [0, 1, 2], tmp_path)[0] == []  # not enough free cores: none claimed
+    for f in first_files:
+        f.close()  # the first sweep ends
+    again, files = claim_cores(1, [0, 1], tmp_path)
+    assert again == [0]
+    for f in files + second_files:
+        f.close()

@@ -31,7 +31,7 @@ def test_make_vector_picks_the_native_batches():
         make_vector("no-such-env", 2)
     with pytest.raises(ValueError, match="positive integer"):
         make_vector("arena", 0)
-    with pytest.raises(ValueError, match="Ant batch only"):
+    with pytest.raises(ValueError, match="stepped in threads only"):
         make_vector("arena", 2, threads=2)
 
 

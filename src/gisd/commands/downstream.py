@@ -18,7 +18,7 @@ QUADRANT_CHOICES = {"all": 0, "one": 1, "1": 1, "2": 2, "3": 3, "4": 4}
 
 
 def register(sub) -> None:
-    from gisd.downstream.hierarchical import TASKS
+    from gisd.downstream.tasks import TASKS
 
     p = sub.add_parser(
         "downstream",
@@ -48,6 +48,12 @@ def register(sub) -> None:
         "yet); options left out come from its config.json, and only --steps, --device, "
         "--no-progress and torch_threads may differ from it",
     )
+    add_training_options(p)
+    p.set_defaults(handler=run)
+
+
+def add_training_options(p) -> None:
+    """The options that set the downstream config's fields."""
     p.add_argument("--steps", type=_positive_int, help="low-level environment steps of training (default 100,000)")
     p.add_argument("--k", type=_positive_int, help="low-level steps per high-level step (default 25)")
     p.add_argument("--seed", type=_seed)
@@ -82,12 +88,11 @@ def register(sub) -> None:
         help="override any downstream config field (e.g. hidden=512,512 lr=1e-4 num_envs=4 checkpoint_every=5)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(handler=run)
 
 
 def resolve_config(args):
     """The defaults (on --resume: the run's saved config, where --out holds one), then the explicit options."""
-    from gisd.downstream.hierarchical import DownstreamConfig
+    from gisd.downstream.run import DownstreamConfig
 
     saved = args.out / "config.json"
     if args.resume and saved.is_file():
@@ -115,8 +120,8 @@ def resolve_config(args):
 def run(args) -> int:
     import torch
 
-    from gisd.downstream.hierarchical import Downstream
-    from gisd.training.trainer import STOP_EXIT_CODES
+    from gisd.downstream.run import Downstream
+    from gisd.runs.loop import STOP_EXIT_CODES
 
     cfg = resolve_config(args)
     torch.set_num_threads(cfg.torch_threads)
@@ -124,22 +129,7 @@ def run(args) -> int:
     try:
         if args.fourier_figure and ds.skills.space is None:
             raise UserError(f"--fourier-figure needs GISD skills; {args.run} is a {ds.skills.config.algo} run")
-        if args.resume:
-            start = (
-                f"resuming from {ds.resumed_from.name}, epoch {ds.epoch} of {ds.epochs}"
-                if ds.resumed_from
-                else "no checkpoint yet: starting from epoch 0"
-                if ds.resume
-                else "no run there yet: starting it"
-            )
-            print(f"--resume: {start}", flush=True)
-        print(
-            f"downstream folder: {args.out}  ({cfg.task} over {ds.skills.config.algo} skills of {args.run}, epoch "
-            f"{ds.skills.epoch}; {'equivariant' if ds.equivariant else 'plain'} high-level SAC, K = {cfg.k}, goals "
-            f"{'everywhere' if not cfg.goal_quadrant else f'in quadrant {cfg.goal_quadrant}'}, {cfg.steps:,} steps, "
-            f"device {ds.device})",
-            flush=True,
-        )
+        print_start(args, ds)
         last = ds.train()
         if ds.stopped_by:
             print(
@@ -152,32 +142,59 @@ def run(args) -> int:
             f"deterministic {last.get('eval_return', float('nan')):.1f}; metrics {args.out / 'metrics.csv'}",
             flush=True,
         )
-        result = ds.transfer()
-        per = ", ".join(f"{q}: {v['return']:.1f} ± {v['stderr']:.1f}" for q, v in result["quadrants"].items())
-        print(
-            f"transfer (trained on {result['trained_on']}; mean return ± s.e. over {result['episodes']} episodes): {per}"
-            f"; {args.out / 'transfer.json'}",
-            flush=True,
-        )
-        print(f"references on the same episodes ({result['trained_on']}): {reference_line(result)}", flush=True)
-        from gisd.downstream.figures import returns_figure
-
-        print(f"returns figure: {returns_figure(ds, result)}", flush=True)
-        if args.fourier_figure:
-            from gisd.downstream.figures import fourier_skill_figure, goal_pair_figure
-
-            print(f"Fourier-skill figure: {fourier_skill_figure(ds)}", flush=True)
-            path, pairs = goal_pair_figure(ds)
-            m, u = pairs["mirrored"], pairs["unrelated"]
-            print(
-                f"skills for {pairs['pairs']} goal pairs (goal, g·goal), mean |z(g·goal) − ρ(g)z(goal)|: invariant "
-                f"{_number(m['invariant'])} (unrelated pairs {_number(u['invariant'])}), equivariant "
-                f"{_number(m['equivariant'])} (unrelated {_number(u['equivariant'])}); {path}",
-                flush=True,
-            )
+        print_transfer(args, ds)
     finally:
         ds.close()
     return 0
+
+
+def print_start(args, ds) -> None:
+    """Where the run starts (on --resume: from which checkpoint) and what it trains."""
+    cfg = ds.cfg
+    if args.resume:
+        start = (
+            f"resuming from {ds.resumed_from.name}, epoch {ds.epoch} of {ds.total_epochs}"
+            if ds.resumed_from
+            else "no checkpoint yet: starting from epoch 0"
+            if ds.resume
+            else "no run there yet: starting it"
+        )
+        print(f"--resume: {start}", flush=True)
+    print(
+        f"downstream folder: {args.out}  ({cfg.task} over {ds.skills.config.algo} skills of {args.run}, epoch "
+        f"{ds.skills.epoch}; {'equivariant' if ds.equivariant else 'plain'} high-level SAC, K = {cfg.k}, goals "
+        f"{'everywhere' if not cfg.goal_quadrant else f'in quadrant {cfg.goal_quadrant}'}, {cfg.steps:,} steps, "
+        f"device {ds.device})",
+        flush=True,
+    )
+
+
+def print_transfer(args, ds) -> None:
+    """The final evaluation (transfer.json), the returns figure and, with --fourier-figure, the skill figures."""
+    from gisd.downstream.returns_figure import returns_figure
+
+    result = ds.transfer()
+    per = ", ".join(f"{q}: {v['return']:.1f} ± {v['stderr']:.1f}" for q, v in result["quadrants"].items())
+    print(
+        f"transfer (trained on {result['trained_on']}; mean return ± s.e. over {result['episodes']} episodes): {per}"
+        f"; {args.out / 'transfer.json'}",
+        flush=True,
+    )
+    print(f"references on the same episodes ({result['trained_on']}): {reference_line(result)}", flush=True)
+    print(f"returns figure: {returns_figure(ds, result)}", flush=True)
+    if not args.fourier_figure:
+        return
+    from gisd.downstream.figures import fourier_skill_figure, goal_pair_figure
+
+    print(f"Fourier-skill figure: {fourier_skill_figure(ds)}", flush=True)
+    path, pairs = goal_pair_figure(ds)
+    m, u = pairs["mirrored"], pairs["unrelated"]
+    print(
+        f"skills for {pairs['pairs']} goal pairs (goal, g·goal), mean |z(g·goal) − ρ(g)z(goal)|: invariant "
+        f"{_number(m['invariant'])} (unrelated pairs {_number(u['invariant'])}), equivariant "
+        f"{_number(m['equivariant'])} (unrelated {_number(u['equivariant'])}); {path}",
+        flush=True,
+    )
 
 
 def reference_line(result: dict) -> str:

@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import dataclasses
-import math
 import sys
 from pathlib import Path
 
 from gisd.commands.argtypes import positive_int as _positive_int
 from gisd.commands.argtypes import seed as _seed
 from gisd.errors import UserError
-
-DEFAULT_PRESET = "arena-gisd"
+from gisd.training.resolve import DEFAULT_PRESET
+from gisd.training.resolve import parse_override as parse_override  # `gisd downstream` types its --set with it
+from gisd.training.resolve import resolve_config as resolve
 
 
 def register(sub) -> None:
@@ -75,86 +74,20 @@ def _folder(text: str) -> Path:
     return Path(text)
 
 
-def parse_override(cfg, item: str) -> tuple[str, object]:
-    """KEY=VALUE, converted to the type of the config field KEY."""
-    key, sep, value = item.partition("=")
-    fields = {f.name: f for f in dataclasses.fields(cfg)}
-    if not sep:
-        raise UserError(f"--set expects KEY=VALUE, got {item!r}")
-    if key not in fields:
-        raise UserError(f"--set: unknown config field {key!r}; valid: {', '.join(fields)}")
-    current = getattr(cfg, key)
-    try:
-        if isinstance(current, bool):
-            if value.lower() not in ("true", "false", "1", "0", "yes", "no"):
-                raise ValueError
-            return key, value.lower() in ("true", "1", "yes")
-        if isinstance(current, tuple):
-            return key, tuple(int(v) for v in value.split(",") if v.strip())
-        parsed = type(current)(value)
-    except ValueError:
-        raise UserError(f"--set {key}: cannot read {value!r} as {type(current).__name__}") from None
-    if isinstance(parsed, float) and not math.isfinite(parsed):
-        raise UserError(f"--set {key}: expected a finite number, got {value!r}")
-    return key, parsed
-
-
 def resolve_config(args, saved: Path | None = None):
-    """The preset (or, on --resume without --preset, the run's saved config: in --out, or in `saved`), then
-    the explicit flags."""
-    from gisd.envs import is_user_env
-    from gisd.training.config import Config, default_preset_for, preset
-
-    explicit = {
-        k: getattr(args, k)
-        for k in ("env", "algo", "policy", "irreps", "steps", "seed", "device", "precision")
-        if getattr(args, k) is not None
-    }
+    """The run's Config and folder from the parsed flags (`gisd.training.resolve.resolve_config`): the preset (or,
+    on --resume without --preset, the run's saved config: in --out, or in `saved`), then the explicit flags."""
     if args.resume and args.out is None:
         raise UserError("--resume needs --out, the run folder to continue")
-    if args.preset:
-        cfg = preset(args.preset)
-    elif args.resume and ((saved or args.out) / "config.json").exists():
-        cfg = Config.load((saved or args.out) / "config.json")
-    elif "env" in explicit and is_user_env(explicit["env"]):
-        cfg = user_env_config(explicit["env"], explicit.get("algo", "gisd"))
-    else:
-        name = default_preset_for(explicit.get("env", "arena"), explicit.get("algo", "gisd"))
-        cfg = preset(name or DEFAULT_PRESET)
-    for item in args.overrides:
-        k, v = parse_override(cfg, item)
-        explicit[k] = v
-    explicit["progress"] = not args.no_progress and sys.stderr.isatty()
-    cfg = cfg.override(**explicit)
-    cfg.validate()
-    name = (args.preset or f"{cfg.env}-{cfg.algo}").replace(":", ".")  # package.module:Class as a folder name
+    cfg, name = resolve(
+        preset=args.preset,
+        saved=(saved or args.out) / "config.json" if args.resume else None,
+        overrides=args.overrides,
+        progress=not args.no_progress and sys.stderr.isatty(),
+        **{k: getattr(args, k) for k in ("env", "algo", "policy", "irreps", "steps", "seed", "device", "precision")},
+    )
     out = args.out or Path("runs") / (f"{name}-seeds" if getattr(args, "seeds", None) else f"{name}-seed{cfg.seed}")
     return cfg, out
-
-
-def user_env_config(env: str, algo: str):
-    """The configuration of an environment of the user's own (`--env module:Class`): its networks as wide as its
-    observations ask (`config_for_env`); UserError when it does not import, build or, for GISD, declare a symmetry."""
-    from gisd.envs import make, symmetry_of
-    from gisd.training.config import config_for_env
-
-    try:
-        e = make(env)
-    except ValueError as exc:
-        raise UserError(str(exc)) from None
-    except Exception as exc:
-        raise UserError(f"--env {env!r}: the environment cannot be built ({type(exc).__name__}: {exc})") from None
-    try:
-        sym = symmetry_of(e)
-        if algo == "gisd" and sym is None:
-            raise UserError(
-                f"--env {env!r} declares no Symmetry (a `symmetry` attribute), which GISD needs; "
-                f"declare one (README: Adding your own symmetric environment) or train --algo metra"
-            )
-        obs_dim = int(e.observation_space.shape[0]) if len(e.observation_space.shape) == 1 else 1024
-        return config_for_env(env, algo, obs_dim, sym.group.order if sym is not None else 1)
-    finally:
-        e.close()
 
 
 def run(args) -> int:
@@ -183,7 +116,7 @@ def run(args) -> int:
     try:
         last = trainer.train()
     except NonFiniteError as exc:
-        from gisd.training.checkpoint import checkpoint_paths
+        from gisd.runs.checkpoint import checkpoint_paths
 
         paths = checkpoint_paths(out)
         kept = f"the last good checkpoint, {paths[0]}, is kept" if paths else "no checkpoint had been written yet"

@@ -25,11 +25,13 @@ from __future__ import annotations
 import os
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 
+from gisd.envs.spec import EnvSpec, lazy_import, register
 from gisd.envs.symmetry import Symmetry
 from gisd.groups import CyclicGroup, Representation, signed_permutation_representation
+
+mujoco = lazy_import("mujoco")  # loaded with the first model: importing gisd.envs stays light
 
 FRAME_SKIP = 5
 EPISODE_STEPS = 200
@@ -236,3 +238,23 @@ class AntEnv(gym.Env):
         # step a function of the state alone, so that s and g·s are stepped alike.
         self.data.qacc_warmstart[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
+
+
+register(
+    EnvSpec(
+        name="ant",
+        id="gisd/Ant-v0",
+        entry_point="gisd.envs.ant:AntEnv",
+        horizon=EPISODE_STEPS,
+        preset=dict(num_envs=8, grad_steps=50, steps=10_000_000, eval_every=10, checkpoint_every=10),
+        metra=dict(normalize_obs="preset"),
+        # METRA's code normalises Ant observations; GISD does the same with the orbit average of those statistics,
+        # which keeps it exactly equivariant (docs/results/ant/README.md has the evidence and its limits)
+        gisd=dict(policy="partial", irreps="rot1", normalize_obs="orbit"),
+        more_presets={"gisd-paper": dict(algo="gisd", policy="partial", irreps="rot1")},
+        vector="gisd.envs.vector:AntVectorEnv",
+        vector_threads=True,
+        coverage_region=AntEnv.coverage_region,
+        tasks=("ant-multigoal",),
+    )
+)

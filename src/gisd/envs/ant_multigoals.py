@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from gisd.envs.ant import ANT_OBS_GROUPS, EPISODE_STEPS, OBS_DIM, AntEnv, ant_symmetry, xy_representation
+from gisd.envs.spec import EnvSpec, register
 from gisd.envs.symmetry import Symmetry
 from gisd.groups import CyclicGroup, direct_sum
 
@@ -113,3 +114,14 @@ class AntMultiGoalsEnv(AntEnv):
         self.goals = state[-task:-1].reshape(NUM_GOALS, 2).copy()
         self.steps = int(round(state[-1]))
         return super().set_state(state[:-task])
+
+
+register(
+    EnvSpec(
+        name="ant-multigoal",
+        id="gisd/AntMultiGoals-v0",
+        entry_point="gisd.envs.ant_multigoals:AntMultiGoalsEnv",
+        horizon=EPISODE_STEPS,
+        coverage_region=AntMultiGoalsEnv.coverage_region,
+    )
+)

@@ -29,6 +29,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
+from gisd.envs.spec import EnvSpec, register
 from gisd.envs.symmetry import Symmetry
 from gisd.groups import CyclicGroup, signed_permutation_representation
 
@@ -265,3 +266,34 @@ def check_point_state(
     if np.any(inside_wall(xy, walls)):
         raise ValueError(f"point-mass state lies inside a wall: {xy.tolist()}")
     return xy
+
+
+# The arena is the laptop-sized benchmark: small networks and a higher update ratio learn in minutes. Its
+# unnormalised positions (up to 20) and lr 1e-3 learn faster from nn.Linear's init than from METRA's xavier
+# init (20k steps, seed 0: METRA 292 cells against 184, GISD 398 against 199; GISD seed 1: 200 against 204;
+# a random policy covers ~184), so both methods start from it here.
+ARENA_SPEC = register(
+    EnvSpec(
+        name="arena",
+        id="gisd/PlanarArena-v0",
+        entry_point="gisd.envs.arena:PlanarArenaEnv",
+        horizon=EPISODE_STEPS,
+        preset=dict(
+            hidden=(128, 128),
+            lr=1e-3,
+            num_envs=8,
+            grad_steps=50,
+            learning_starts=1_600,
+            buffer_size=200_000,
+            steps=40_000,
+            eval_every=5,
+            checkpoint_every=10,
+            partial_free_hidden=(64, 64),
+            init="torch",
+        ),
+        gisd=dict(policy="equivariant", irreps="rot1"),
+        vector="gisd.envs.vector:ArenaVectorEnv",
+        coverage_region=PlanarArenaEnv.coverage_region,
+        walls=PlanarArenaEnv.walls,
+    )
+)

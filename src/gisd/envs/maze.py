@@ -32,7 +32,8 @@ from collections import deque
 
 import numpy as np
 
-from gisd.envs.arena import PlanarArenaEnv, box_orbit
+from gisd.envs.arena import ARENA_SPEC, PlanarArenaEnv, box_orbit
+from gisd.envs.spec import EnvSpec, register
 
 TREE = """
 o-o o-o-o o o o-o
@@ -141,19 +142,22 @@ def _free_boxes() -> list[tuple[int, int, int, int]]:
 def _maximal_rectangles(solid: np.ndarray) -> list[tuple[int, int, int, int]]:
     """Every all-True rectangle of a boolean grid that no larger one contains, as half-open (i0, i1, j0, j1)."""
     nx, ny = solid.shape
+    # solid cells of each row before each column: row i is solid over j0:j1 when the count grows by j1 - j0
+    before = np.concatenate([np.zeros((nx + 2, 1), dtype=np.int64), np.cumsum(np.pad(solid, ((1, 1), (0, 0))), 1)], 1)
+
+    def solid_along(row, j0, j1):  # a row of the padded grid: row i of `solid` is row i + 1 there
+        return before[row, j1] - before[row, j0] == j1 - j0
+
     out = []
     for i0 in range(nx):
-        rows = np.ones(ny, dtype=bool)
-        for i1 in range(i0, nx):
-            rows &= solid[i1]
-            if not rows.any():
-                break
-            steps = np.diff(np.concatenate([[0], rows.astype(np.int8), [0]]))
-            for j0, j1 in zip(np.flatnonzero(steps == 1), np.flatnonzero(steps == -1)):
-                grows_up = i0 > 0 and solid[i0 - 1, j0:j1].all()
-                grows_down = i1 + 1 < nx and solid[i1 + 1, j0:j1].all()
-                if not (grows_up or grows_down):
-                    out.append((i0, i1 + 1, j0, j1))
+        # row k: the columns solid in every row from i0 to i0 + k; a maximal run of them is a rectangle
+        rows = np.logical_and.accumulate(solid[i0:], axis=0)
+        steps = np.diff(np.pad(rows.astype(np.int8), ((0, 0), (1, 1))), axis=1)
+        k, j0 = np.nonzero(steps == 1)
+        j1 = np.nonzero(steps == -1)[1]
+        i1 = i0 + k
+        grows = solid_along(i0, j0, j1) | solid_along(i1 + 2, j0, j1)  # the row above i0 or the row below i1
+        out += [(i0, int(b) + 1, int(c), int(d)) for b, c, d in zip(i1[~grows], j0[~grows], j1[~grows])]
     return out
 
 
@@ -236,10 +240,11 @@ def scripted_waypoints() -> list[np.ndarray]:
         leaves += [n] if not CHILDREN[n] else []
         stack += CHILDREN[n][::-1]
     out_lane = {leaf: (-1, 0, 1)[k % 3] for k, leaf in enumerate(leaves)}
-    beyond = {n: [leaf for leaf in leaves if n in _path(leaf)] for n in CHILDREN}
+    paths = {leaf: _path(leaf) for leaf in leaves}
+    beyond = {n: [leaf for leaf in leaves if n in paths[leaf]] for n in CHILDREN}
     relief: dict[Node, int] = {}  # leaf -> the lane driven by a junction's extra skill
     for junction in (n for n, ms in CHILDREN.items() if len(ms) == 2 and len(beyond[n]) == 2):
-        longer = max(beyond[junction], key=lambda leaf: len(_path(leaf)))
+        longer = max(beyond[junction], key=lambda leaf: len(paths[leaf]))
         (relief[longer],) = {-1, 0, 1} - {out_lane[leaf] for leaf in beyond[junction]}
     quadrant = []
     for leaf in leaves:
@@ -268,3 +273,21 @@ class BranchingMazeEnv(PlanarArenaEnv):
     walls = WALLS
     dead_ends = DEAD_ENDS
     scripted_waypoints = tuple(scripted_waypoints())
+
+
+# The maze is the arena's benchmark grown to branching corridors: the same small networks, a longer run, all of it buffered.
+register(
+    EnvSpec(
+        name="maze",
+        id="gisd/BranchingMaze-v0",
+        entry_point="gisd.envs.maze:BranchingMazeEnv",
+        horizon=EPISODE_STEPS,
+        preset=dict(ARENA_SPEC.preset, steps=300_000, buffer_size=300_000, eval_every=10),
+        gisd=ARENA_SPEC.gisd,
+        vector=ARENA_SPEC.vector,
+        coverage_region=BranchingMazeEnv.coverage_region,
+        walls=BranchingMazeEnv.walls,
+        dead_ends=BranchingMazeEnv.dead_ends,
+        scripted_waypoints=BranchingMazeEnv.scripted_waypoints,
+    )
+)

@@ -8,13 +8,13 @@ together; a step takes actions (N, A) and returns observations (N, ...) and info
     for _ in range(venv.max_episode_steps):
         obs, info = venv.step(policy(obs))
 
-Three back-ends sit behind that interface:
+Three back-ends sit behind that interface, chosen by the environment's spec (`EnvSpec.vector`):
     * the arena and the maze, natively batched in numpy (`gisd.envs.arena.point_mass_move` moves all N
       points at once),
     * the Ant, one MjData per environment stepped by a pool of threads (MuJoCo releases the GIL in
       mj_step); each MjData is stepped exactly as `AntEnv.step` steps its own, so the batch reproduces
       the single environment bit for bit,
-    * any other registered environment, as a loop over N Gymnasium environments.
+    * any other environment, as a loop over N Gymnasium environments.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from gisd.envs import ENVS, env_id, symmetry_of
+from gisd.envs import SPECS, spec_of, symmetry_of
 from gisd.envs.ant import FRAME_SKIP, ant_observation, ant_reset
 from gisd.envs.arena import check_point_state, initial_positions, point_mass_move
 from gisd.envs.symmetry import Symmetry
@@ -315,23 +315,23 @@ def _check_num_envs(num_envs) -> int:
 
 
 def make_vector(name: str, num_envs: int, seed: int | None = None, *, threads: int | None = None) -> VectorEnv:
-    """A batch of `num_envs` copies of a registered environment (short name or gisd/ id).
+    """A batch of `num_envs` copies of an environment (short name, spec id or a user's environment).
 
-    The arena, the maze and the Ant are natively batched; any other environment is a loop over Gymnasium ones.
-    Two batches built with the same seed produce the same episodes.
+    An environment whose spec names a batched back-end (`EnvSpec.vector`: the arena, the maze, the Ant) gets
+    it; any other is a loop over Gymnasium ones. Two batches built with the same seed produce the same episodes.
 
-    :param threads: MuJoCo worker threads for the Ant (default: the usable cores).
+    :param threads: simulator threads of a back-end that steps in threads (the Ant's; default: the usable cores).
     """
-    gid = env_id(name)
-    if threads is not None and gid != ENVS["ant"][0]:
-        raise ValueError(f"threads is an option of the Ant batch only, not of {name!r}")
-    if gid not in (ENVS["arena"][0], ENVS["maze"][0], ENVS["ant"][0]):
-        return GymLoopVectorEnv(gid, num_envs, seed)
+    spec = spec_of(name)
+    if threads is not None and not spec.vector_threads:
+        threaded = ", ".join(s.name for s in SPECS.values() if s.vector_threads)
+        raise ValueError(f"threads is an option of the batches stepped in threads only ({threaded}), not of {name!r}")
+    backend = spec.vector_backend()
+    if backend is None:
+        return GymLoopVectorEnv(spec.id, num_envs, seed)
     # One environment built the ordinary way supplies the spaces, the symmetry and (Ant) the model.
-    template = gym.make(gid)
+    template = gym.make(spec.id)
     try:
-        if gid == ENVS["ant"][0]:
-            return AntVectorEnv(template, num_envs, seed, threads=threads)
-        return ArenaVectorEnv(template, num_envs, seed)
+        return backend(template, num_envs, seed, **({"threads": threads} if spec.vector_threads else {}))
     finally:
         template.close()

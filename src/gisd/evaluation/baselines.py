@@ -24,7 +24,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from gisd.envs import make, symmetry_of
+from gisd.envs import make, spec_of, symmetry_of
 from gisd.envs.arena import cell_coverage, free_cells
 from gisd.envs.vector import make_vector
 from gisd.errors import UserError
@@ -35,8 +35,10 @@ Policy = Callable[[np.ndarray, int], np.ndarray]
 
 
 def _declared(env: str) -> dict:
-    """What `env` declares that the references need; UserError when it has no skill space or no (x, y)."""
+    """What `env` declares that the references need (its spec's region, walls, dead ends and scripted skills, and
+    from one environment its symmetry and actions); UserError when it has no skill space or no (x, y)."""
     try:
+        spec = spec_of(env)
         e = make(env)
     except ValueError as exc:
         raise UserError(str(exc)) from None
@@ -46,15 +48,14 @@ def _declared(env: str) -> dict:
         _, info = e.reset(seed=0)
         if "xy" not in info:
             raise UserError(f"{env} reports no (x, y) position (info['xy']): coverage is undefined there")
-        u = e.unwrapped
-        region = getattr(u, "coverage_region", None)
-        point_mass = getattr(u, "walls", None) is not None and getattr(u, "half_width", None) is not None
+        region, half_width = spec.coverage_region, getattr(e.unwrapped, "half_width", None)
+        point_mass = spec.walls is not None and half_width is not None
         return {
             "region": None if region is None else tuple(float(v) for v in region),
-            "walls": u.walls if point_mass else None,
-            "free_cells": len(free_cells(u.walls, u.half_width)) if point_mass else None,
-            "dead_ends": getattr(u, "dead_ends", None),
-            "scripted_waypoints": getattr(u, "scripted_waypoints", None),
+            "walls": spec.walls if point_mass else None,
+            "free_cells": len(free_cells(spec.walls, half_width)) if point_mass else None,
+            "dead_ends": spec.dead_ends,
+            "scripted_waypoints": spec.scripted_waypoints,
             "action_shape": e.action_space.shape,
             "action_bounds": (e.action_space.low.astype(np.float64), e.action_space.high.astype(np.float64)),
         }

@@ -20,11 +20,12 @@ import numpy as np
 import torch
 
 from gisd.agents.methods import method_of
-from gisd.envs import declared, make
+from gisd.envs import declared
 from gisd.envs.vector import make_vector
 from gisd.errors import UserError
 from gisd.evaluation.coverage import coverage, dead_ends_reached, evaluation_skill_seed, region_coverage
-from gisd.training import checkpoint as ckpt
+from gisd.evaluation.spaces import check_same_spaces, spaces_of
+from gisd.runs import checkpoint as ckpt
 from gisd.training.config import PRESETS, Config, default_preset_for
 
 EVAL_DIR = "eval"
@@ -44,36 +45,10 @@ class LoadedRun:
     checkpoint: Path
 
 
-def spaces_of(env_name: str):
-    """(observation shape, action dimension, symmetry) of a registered environment, from one instance."""
-    from gisd.envs import symmetry_of
-
-    try:
-        env = make(env_name)
-    except ValueError as exc:
-        raise UserError(str(exc)) from None
-    try:
-        return env.observation_space.shape, int(np.prod(env.action_space.shape)), symmetry_of(env)
-    finally:
-        env.close()
-
-
-def check_same_spaces(trained_on: str, env_name: str) -> None:
-    """UserError when an agent trained on `trained_on` cannot act in `env_name` (other observation or action shapes)."""
-    if env_name == trained_on:
-        return
-    (obs_a, act_a, _), (obs_b, act_b, _) = spaces_of(trained_on), spaces_of(env_name)
-    if obs_a != obs_b or act_a != act_b:
-        raise UserError(
-            f"environment mismatch: the run was trained on {trained_on} (observation {obs_a}, {act_a} actions), "
-            f"which {env_name} does not match (observation {obs_b}, {act_b} actions)"
-        )
-
-
 def load_run_state(run_dir, device: str = "cpu") -> LoadedRun:
     """Validate a run folder and restore its agent from the newest readable checkpoint (networks only, no buffer)."""
     from gisd.agents.methods import build_agent
-    from gisd.training.trainer import resolve_device
+    from gisd.runs.device import resolve_device
 
     run = Path(run_dir)
     if not run.exists():
@@ -192,12 +167,7 @@ def evaluate_run(
     cfg, agent = loaded.cfg, loaded.agent
     env_name = env_name or cfg.env
     check_same_spaces(cfg.env, env_name)
-    out = Path(out_dir) if out_dir is not None else Path(run_dir) / EVAL_DIR
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"cannot write to {out}: {exc.strerror or exc}") from None
-
+    out = _output_folder(Path(out_dir) if out_dir is not None else Path(run_dir) / EVAL_DIR)
     skill_seed, env_seed = evaluation_seeds(cfg, loaded.epoch, seed)
     z = agent.sample_skills(skills, np.random.default_rng(skill_seed))
     traj = rollout_skills(agent, env_name, z, seed=env_seed)
@@ -220,38 +190,47 @@ def evaluate_run(
         "coverage_region": list(region) if region is not None else None,
         "files": {"skills": "skills.png", "phi": "phi.png"},
     }
-    plots.plot_skills(
-        traj["xy"],
-        z,
-        out / "skills.png",
-        title=f"{what}: {result['coverage']} cells",
-        region=region,
-        walls=declared(env_name, "walls"),
-    )
+    title = f"{what}: {result['coverage']} cells"
+    plots.plot_skills(traj["xy"], z, out / "skills.png", title=title, region=region, walls=declared(env_name, "walls"))
     plots.plot_phi(traj["phi"], z, out / "phi.png", title=f"φ(s_t) of {skills} skills, {what}")
     if video:
         plots.write_trajectory_video(traj["xy"], z, out / "video.gif", title=what, region=region)
         result["files"]["video"] = "video.gif"
     if orbit:
-        from gisd.evaluation.orbit import UndefinedOrbitError, orbit_consistency
-        from gisd.evaluation.set_symmetry import skill_set_asymmetry
-
-        try:
-            o = orbit_consistency(agent, cfg, env_name, skills=orbit_skills, horizon=horizon, seed=env_seed)
-        except UndefinedOrbitError as exc:
-            o = {"defined": False, "reason": str(exc), "env": env_name, "algo": cfg.algo}
-        else:
-            plots.plot_orbit_errors({method_name(cfg): o}, out / "orbit.png", title=f"skill orbit consistency, {what}")
-            result["files"]["orbit_plot"] = "orbit.png"
-        # beside the z-indexed orbit error, which needs g·z, the symmetry of the skill set, which does not
-        o.update(skill_set_asymmetry(traj["xy"], spaces_of(env_name)[2]))
-        ckpt.atomic_write_text(out / "orbit.json", json.dumps(o, indent=1) + "\n")
-        result["files"]["orbit"] = "orbit.json"
+        o = _orbit_files(agent, cfg, env_name, traj, out, what, orbit_skills, horizon, env_seed, result["files"])
         result["orbit"] = orbit_summary(o)
     ckpt.atomic_write_text(out / "eval.json", json.dumps(result, indent=1) + "\n")
     result["files"]["eval"] = "eval.json"
     result["out"] = str(out)
     return result
+
+
+def _output_folder(out: Path) -> Path:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot write to {out}: {exc.strerror or exc}") from None
+    return out
+
+
+def _orbit_files(agent, cfg, env_name, traj, out: Path, what: str, skills, horizon, seed, files: dict) -> dict:
+    """orbit.json (and orbit.png where orbits are defined): the skill orbit consistency beside the skill set's
+    asymmetry, which, unlike the z-indexed orbit error, needs no g·z."""
+    from gisd.evaluation import plots
+    from gisd.evaluation.orbit import UndefinedOrbitError, orbit_consistency
+    from gisd.evaluation.set_symmetry import skill_set_asymmetry
+
+    try:
+        o = orbit_consistency(agent, cfg, env_name, skills=skills, horizon=horizon, seed=seed)
+    except UndefinedOrbitError as exc:
+        o = {"defined": False, "reason": str(exc), "env": env_name, "algo": cfg.algo}
+    else:
+        plots.plot_orbit_errors({method_name(cfg): o}, out / "orbit.png", title=f"skill orbit consistency, {what}")
+        files["orbit_plot"] = "orbit.png"
+    o.update(skill_set_asymmetry(traj["xy"], spaces_of(env_name)[2]))
+    ckpt.atomic_write_text(out / "orbit.json", json.dumps(o, indent=1) + "\n")
+    files["orbit"] = "orbit.json"
+    return o
 
 
 def orbit_summary(o: dict) -> dict:

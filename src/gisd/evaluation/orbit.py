@@ -36,6 +36,7 @@ import torch
 from gisd.agents.methods import method_of, skill_space
 from gisd.envs.vector import make_vector
 from gisd.errors import UserError
+from gisd.evaluation.spaces import check_same_spaces, spaces_of
 from gisd.nn import tanh_gaussian_sample
 
 
@@ -100,8 +101,6 @@ def orbit_consistency(
         error; `orbit_error_max`: its largest value over skills, g and steps up to summary_step;
         `orbit_error_xy`: mean (x, y) error).
     """
-    from gisd.evaluation.evaluate import check_same_spaces, spaces_of
-
     env_name = env_name or cfg.env
     check_same_spaces(cfg.env, env_name)
     symmetry = spaces_of(env_name)[2]
@@ -112,8 +111,43 @@ def orbit_consistency(
         raise ValueError(f"skills must be a positive count or an array (n, {agent.skill_dim}), got shape {z.shape}")
     z = z.astype(np.float64)
     n, elements = len(z), list(symmetry.group.elements)
-    blocks = len(elements) + 1  # the orbit, then the chaos reference
+    S, X, T = _orbit_rollouts(agent, env_name, symmetry, skill_rep, z, horizon, seed, perturbation, rng)
+    H = S.shape[0] - 1
+    out = {
+        "defined": True,
+        "env": env_name,
+        "algo": cfg.algo,
+        "policy": method_of(cfg).variant,
+        "group": symmetry.group.name,
+        "elements": [repr(g) for g in elements],
+        "skills": n,
+        "horizon": H,
+        "episode_steps": T,
+        "seed": seed,
+        "perturbation": perturbation,
+        "chaos_tol": chaos_tol,
+        "skill_representation": skill_rep.name,
+        "precision": "float64",
+        "steps": list(range(H + 1)),
+    }
+    others, sens_state = _state_curves(S, symmetry, elements, out)
+    if X is not None:
+        _xy_curves(X, symmetry, elements, out)
+    above = np.flatnonzero(sens_state.max(axis=-1) >= chaos_tol)
+    out["chaos_horizon"] = int(above[0] - 1) if above.size else H
+    t = max(min(H, out["chaos_horizon"]), 0)
+    out["summary_step"] = t
+    out["orbit_error"] = float(others[t].mean())
+    out["orbit_error_max"] = float(others[: t + 1].max())
+    out["orbit_error_xy"] = out["xy_error_mean"][t] if X is not None else None
+    return out
 
+
+def _orbit_rollouts(agent, env_name, symmetry, skill_rep, z, horizon, seed, perturbation, rng):
+    """States (t, block, skill, state) and positions (t, block, skill, 2) or None, and the episode length, of
+    the rollouts from (g·s₀, g·z) for every g (blocks 0..|G|-1) and of the chaos reference (the last block)."""
+    n, elements = len(z), list(symmetry.group.elements)
+    blocks = len(elements) + 1  # the orbit, then the chaos reference
     env = make_vector(env_name, n * blocks, seed=seed)
     try:
         T = env.max_episode_steps
@@ -136,8 +170,14 @@ def orbit_consistency(
                 xys.append(np.asarray(info["xy"], dtype=np.float64))
     finally:
         env.close()
+    S = np.stack(states).reshape(H + 1, blocks, n, -1)
+    X = np.stack(xys).reshape(H, blocks, n, 2) if has_xy else None
+    return S, X, T
 
-    S = np.stack(states).reshape(H + 1, blocks, n, -1)  # (t, block, skill, state)
+
+def _state_curves(S: np.ndarray, symmetry, elements: list, out: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The scaled state error curves into `out`; returns the errors of g ≠ e (t, |G|-1, skill) and the chaos
+    reference's (t, skill)."""
     ref = S[:, 0]  # elements[0] is the identity
     scale = ref.reshape(-1, ref.shape[-1]).std(axis=0)
     scale = np.where(scale > 1e-6, scale, 1.0)  # coordinates that (almost) never move are compared unscaled
@@ -147,23 +187,6 @@ def orbit_consistency(
 
     state_err = np.stack([state_error(S[:, b], symmetry.act_state(g, ref)) for b, g in enumerate(elements)], axis=1)
     sens_state = state_error(S[:, -1], ref)
-    out = {
-        "defined": True,
-        "env": env_name,
-        "algo": cfg.algo,
-        "policy": method_of(cfg).variant,
-        "group": symmetry.group.name,
-        "elements": [repr(g) for g in elements],
-        "skills": n,
-        "horizon": H,
-        "episode_steps": T,
-        "seed": seed,
-        "perturbation": perturbation,
-        "chaos_tol": chaos_tol,
-        "skill_representation": skill_rep.name,
-        "precision": "float64",
-        "steps": list(range(H + 1)),
-    }
     others = state_err[:, 1:]  # g ≠ e: (t, |G|-1, skill)
     out["state_error_mean"] = others.mean(axis=(1, 2)).tolist()
     out["state_error_max"] = others.max(axis=(1, 2)).tolist()
@@ -172,22 +195,16 @@ def orbit_consistency(
     }
     out["sensitivity_state_mean"] = sens_state.mean(axis=-1).tolist()
     out["sensitivity_state_max"] = sens_state.max(axis=-1).tolist()
-    if has_xy:
-        # positions are reported by steps only, so the (x, y) curves start at t = 1 (null at t = 0)
-        X = np.stack(xys).reshape(H, blocks, n, 2)
-        xy_err = np.stack(
-            [np.linalg.norm(X[:, b] - symmetry.xy_rep.apply(g, X[:, 0]), axis=-1) for b, g in enumerate(elements)],
-            axis=1,
-        )[:, 1:]
-        xy_sens = np.linalg.norm(X[:, -1] - X[:, 0], axis=-1)
-        out["xy_error_mean"] = [None] + xy_err.mean(axis=(1, 2)).tolist()
-        out["xy_error_max"] = [None] + xy_err.max(axis=(1, 2)).tolist()
-        out["sensitivity_xy_mean"] = [None] + xy_sens.mean(axis=-1).tolist()
-    above = np.flatnonzero(sens_state.max(axis=-1) >= chaos_tol)
-    out["chaos_horizon"] = int(above[0] - 1) if above.size else H
-    t = max(min(H, out["chaos_horizon"]), 0)
-    out["summary_step"] = t
-    out["orbit_error"] = float(others[t].mean())
-    out["orbit_error_max"] = float(others[: t + 1].max())
-    out["orbit_error_xy"] = out["xy_error_mean"][t] if has_xy else None
-    return out
+    return others, sens_state
+
+
+def _xy_curves(X: np.ndarray, symmetry, elements: list, out: dict) -> None:
+    # positions are reported by steps only, so the (x, y) curves start at t = 1 (null at t = 0)
+    xy_err = np.stack(
+        [np.linalg.norm(X[:, b] - symmetry.xy_rep.apply(g, X[:, 0]), axis=-1) for b, g in enumerate(elements)],
+        axis=1,
+    )[:, 1:]
+    xy_sens = np.linalg.norm(X[:, -1] - X[:, 0], axis=-1)
+    out["xy_error_mean"] = [None] + xy_err.mean(axis=(1, 2)).tolist()
+    out["xy_error_max"] = [None] + xy_err.max(axis=(1, 2)).tolist()
+    out["sensitivity_xy_mean"] = [None] + xy_sens.mean(axis=-1).tolist()

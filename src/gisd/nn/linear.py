@@ -141,44 +141,35 @@ class EquivariantLinear(AssembledModule):
         self.in_features, self.out_features = rep_in.size, rep_out.size
         self.full_precision = full_precision
         basis = commutant(rep_in, rep_out)
-        self.signed_permutation = basis.signed_permutation
-        index, sign, n_params = basis.index, basis.sign, basis.n_params
-        q_out, q_in = basis.q_out, basis.q_in
-        b_index, b_sign, b_basis, n_bias = basis.b_index, basis.b_sign, basis.b_basis, basis.n_bias
-        self.n_params = n_params
-        self.theta = nn.Parameter(torch.empty(self.members, n_params))
-        # int32 indices: half the memory of int64, and index_select is as fast
-        self.register_buffer("_index", torch.as_tensor(index.reshape(-1), dtype=torch.int32), persistent=False)
-        table, member_sign = _orbit_members(index, sign, n_params)
-        self.register_buffer("_members", torch.as_tensor(table, dtype=torch.int32), persistent=False)
-        self.register_buffer(
-            "_member_sign",
-            None if member_sign is None else torch.as_tensor(member_sign, dtype=torch.float32),
-            persistent=False,
-        )
-        # a permutation-only commutant (regular → regular) needs no sign multiply
-        all_plus = bool(np.all(sign == 1))
-        self.register_buffer(
-            "_sign", None if all_plus else torch.as_tensor(sign.reshape(-1), dtype=torch.float32), persistent=False
-        )
-        self.register_buffer(
-            "_q_out", None if q_out is None else torch.as_tensor(q_out, dtype=torch.float32), persistent=False
-        )
-        self.register_buffer(
-            "_q_in", None if q_in is None else torch.as_tensor(q_in, dtype=torch.float32), persistent=False
-        )
-        self._middle_shape = index.shape
+        self.signed_permutation, self.n_params = basis.signed_permutation, basis.n_params
+        self.theta = nn.Parameter(torch.empty(self.members, basis.n_params))
+        self._weight_buffers(basis)
         self._scales = torch.as_tensor(
-            row_scales(index, sign, n_params, relu_input and init != "torch"), dtype=torch.float32
+            row_scales(basis.index, basis.sign, basis.n_params, relu_input and init != "torch"), dtype=torch.float32
         )
-
-        self.beta = nn.Parameter(torch.empty(self.members, n_bias)) if bias and n_bias else None
+        self.beta = nn.Parameter(torch.empty(self.members, basis.n_bias)) if bias and basis.n_bias else None
         if self.beta is not None and self.signed_permutation:
-            self.register_buffer("_b_index", torch.as_tensor(b_index.reshape(-1)), persistent=False)
-            self.register_buffer("_b_sign", torch.as_tensor(b_sign.reshape(-1), dtype=torch.float32), persistent=False)
+            self._buffer("_b_index", basis.b_index.reshape(-1), torch.int64)
+            self._buffer("_b_sign", basis.b_sign.reshape(-1))
         elif self.beta is not None:
-            self.register_buffer("_b_basis", torch.as_tensor(b_basis, dtype=torch.float32), persistent=False)
+            self._buffer("_b_basis", basis.b_basis)
         self.reset_parameters()
+
+    def _buffer(self, name: str, value, dtype=torch.float32) -> None:
+        self.register_buffer(name, None if value is None else torch.as_tensor(value, dtype=dtype), persistent=False)
+
+    def _weight_buffers(self, basis) -> None:
+        """The gather of W from θ: indices I, the orbit table of θ's gradient, signs S and the change of basis."""
+        index, sign = basis.index, basis.sign
+        self._buffer("_index", index.reshape(-1), torch.int32)  # half the memory of int64, as fast to index
+        table, member_sign = _orbit_members(index, sign, basis.n_params)
+        self._buffer("_members", table, torch.int32)
+        self._buffer("_member_sign", member_sign)
+        # a permutation-only commutant (regular → regular) needs no sign multiply
+        self._buffer("_sign", None if bool(np.all(sign == 1)) else sign.reshape(-1))
+        self._buffer("_q_out", basis.q_out)
+        self._buffer("_q_in", basis.q_in)
+        self._middle_shape = index.shape
 
     def reset_parameters(self) -> None:
         """Every output gets the variance of the unconstrained layer's init: E[x²]/3 for `torch` (nn.Linear),

@@ -1,4 +1,14 @@
-"""What every run folder needs, whichever loop writes it: for now, the exclusive lock on the folder."""
+"""What every run folder needs, whichever loop writes it (the skill trainer, a downstream run):
+
+- `lock`: the exclusive lock on the folder;
+- `folder`: creating it, and which config a `--resume` may continue;
+- `config`: the config fields every run shares, and config.json;
+- `checkpoint`: crash-safe files and checkpoints, RNG states, the newest-usable fallback;
+- `metrics`: metrics.csv and TensorBoard, trimmed back to the checkpoint on resume;
+- `provenance`: provenance.json, what made the run;
+- `device`: the device a run computes on;
+- `loop`: the epoch loop, with its stop signals and checkpoint cadence.
+"""
 
 from gisd.runs.lock import RunLock, hold
 

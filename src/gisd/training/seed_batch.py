@@ -34,17 +34,12 @@ from gisd.agents.seeds import seed_state, stack_agents
 from gisd.agents.skill_discovery import NonFiniteError
 from gisd.envs.vector import GymLoopVectorEnv, make_vector
 from gisd.errors import UserError
+from gisd.runs.checkpoint import checkpoint_paths
+from gisd.runs.loop import stop_signals
+from gisd.runs.metrics import event_writer
 from gisd.training.buffer import check_memory
-from gisd.training.checkpoint import checkpoint_paths
 from gisd.training.config import Config
-from gisd.training.trainer import (
-    Trainer,
-    check_finite_array,
-    check_seed,
-    compile_networks,
-    event_writer,
-    stop_signals,
-)
+from gisd.training.trainer import Trainer, check_finite_array, check_seed, compile_networks
 
 SEEDS_FILE = "seeds.json"
 

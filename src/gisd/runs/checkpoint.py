@@ -1,4 +1,4 @@
-"""Crash-safe, code-free checkpoints.
+"""Crash-safe, code-free checkpoints, and the files beside them written the same way.
 
 A checkpoint is a file written by `torch.save` (a zip archive) holding only plain containers (dicts,
 lists, str, int, float, bool, None) and tensors. Reading one checks, in order, that it is a zip archive
@@ -11,15 +11,21 @@ A format tag and version travel in the file.
 Every file is written to a temporary name beside its target, flushed with fsync and renamed over it, so a
 kill at any moment leaves either the old file or the new one, never half of one; a temporary left by a
 kill is removed the next time the folder is resumed.
+
+A run's checkpoint carries its RNG states (numpy's as plain ints and strings, `rng_state_to`), and a resumed
+run continues from the newest checkpoint that loads and fits it (`restore_newest`), reporting each newer one
+it had to pass over.
 """
 
 from __future__ import annotations
 
 import os
 import pickle
+import sys
 import tempfile
 import zipfile
 import zlib
+from contextlib import contextmanager
 from pathlib import Path
 
 import torch
@@ -194,3 +200,63 @@ def checkpoint_paths(folder: Path) -> list[Path]:
 def rotate(folder: Path, keep: int) -> None:
     for old in checkpoint_paths(folder)[keep:]:
         old.unlink(missing_ok=True)
+
+
+def restore_newest(out: Path, apply) -> Path | None:
+    """Continue from the newest checkpoint in `out` that loads and that `apply(state, path)` accepts (it
+    raises UserError for one that does not fit), reporting each newer one refused; the checkpoint used, or
+    None when there is none yet (a run stopped before its first one starts again from epoch 0)."""
+    remove_stale_temporaries(out)
+    refused = []
+    for path in checkpoint_paths(out):
+        try:
+            apply(load_checkpoint(path), path)
+        except UserError as exc:
+            refused.append(str(exc))
+            continue
+        for reason in refused:
+            print(f"warning: {reason}; falling back to the previous checkpoint", file=sys.stderr, flush=True)
+        return path
+    if refused:
+        raise UserError(f"--resume: no usable checkpoint in {out}: " + "; ".join(refused))
+    return None
+
+
+@contextmanager
+def writing(path: Path):
+    """Report a failed write (a full disk, an unwritable folder) as a one-line UserError naming the file."""
+    try:
+        yield
+    except OSError as exc:
+        raise UserError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
+def owned(state):
+    """A copy of a loaded state whose tensors no longer map the checkpoint file (rotation deletes it)."""
+    if isinstance(state, torch.Tensor):
+        return state.clone()
+    if isinstance(state, dict):
+        return {k: owned(v) for k, v in state.items()}
+    if isinstance(state, (list, tuple)):
+        return type(state)(owned(v) for v in state)
+    return state
+
+
+def rng_state_to(state: dict) -> dict:
+    """numpy's PCG64 state as plain ints and strings (it is already; big ints become strings for safe loading)."""
+    return {
+        "bit_generator": state["bit_generator"],
+        "state": str(state["state"]["state"]),
+        "inc": str(state["state"]["inc"]),
+        "has_uint32": state["has_uint32"],
+        "uinteger": state["uinteger"],
+    }
+
+
+def rng_state_from(saved: dict) -> dict:
+    return {
+        "bit_generator": saved["bit_generator"],
+        "state": {"state": int(saved["state"]), "inc": int(saved["inc"])},
+        "has_uint32": saved["has_uint32"],
+        "uinteger": saved["uinteger"],
+    }

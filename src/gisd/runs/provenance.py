@@ -26,7 +26,7 @@ from pathlib import Path
 import torch
 
 from gisd.errors import UserError
-from gisd.training.checkpoint import atomic_write_text
+from gisd.runs.checkpoint import atomic_write_text
 
 FILE = "provenance.json"
 UNKNOWN = "unknown"
@@ -35,9 +35,8 @@ PACKAGES = ("torch", "mujoco", "numpy", "gymnasium")
 
 
 def _source_folder() -> Path:
-    import gisd
-
-    return Path(gisd.__file__).resolve().parent
+    """The installed package's folder (gisd/, two levels above this module)."""
+    return Path(__file__).resolve().parents[1]
 
 
 def _git(*args: str) -> str | None:
