@@ -55,6 +55,14 @@ class Task:
         """The observation with its goal entries replaced by `goal`."""
         raise NotImplementedError
 
+    def restrict_to_quadrant(self, env, quadrant: int) -> None:
+        """Move the episode's goals into `quadrant`: every goal's offset from the previous one (from the start,
+        for the first) gets the quadrant's signs. Each coordinate of these tasks' offsets is uniform on a
+        symmetric interval, so |offset| with those signs is uniform on the quadrant's square."""
+        origin = self.goal_origin(env)
+        offsets = np.diff(np.vstack([origin, self.goals(env)]), axis=0)
+        self.set_goals(env, origin + np.cumsum(np.abs(offsets) * QUADRANT_SIGNS[quadrant], axis=0))
+
 
 class AntMultiGoalTask(Task):
     """AntMultiGoals: the skill policy sees the Ant's 29 numbers, the high level also the current goal."""
@@ -120,7 +128,44 @@ class QuadrupedStateGoalTask(QuadrupedGoalTask):
         return out
 
 
-TASKS: dict[str, Task] = {t.name: t for t in (AntMultiGoalTask(), QuadrupedGoalTask(), QuadrupedStateGoalTask())}
+class MazeGoalTask(Task):
+    """MazeGoal (`gisd.envs.maze_goal`): the skill policy sees the position, the high level also the goal, one
+    of the 32 dead ends. The maze is chiral, so a goal is moved into another quadrant by quarter turns (the
+    maze's own symmetry), not by flipping signs: each quadrant holds 8 dead ends, the turns of one another's."""
+
+    name, skill_env = "maze-goal", "maze"
+
+    def skill_obs(self, obs):
+        return obs[..., :2]
+
+    def goals(self, env):
+        return env.goal[None].copy()
+
+    def set_goals(self, env, goals):
+        env.set_goal(np.asarray(goals, dtype=np.float64)[0])
+
+    def goal_origin(self, env):
+        return np.zeros(2)
+
+    def current_goal(self, env):
+        return env.goal.copy()
+
+    def with_goal(self, obs, goal):
+        out = np.array(obs, copy=True)
+        out[..., 2:] = goal
+        return out
+
+    def restrict_to_quadrant(self, env, quadrant: int) -> None:
+        goal = env.goal
+        turns = (quadrant - quadrant_of(goal)) % 4  # a quarter turn maps quadrant q to q + 1
+        for _ in range(turns):
+            goal = np.array([-goal[1], goal[0]])
+        env.set_goal(goal)
+
+
+TASKS: dict[str, Task] = {
+    t.name: t for t in (AntMultiGoalTask(), QuadrupedGoalTask(), QuadrupedStateGoalTask(), MazeGoalTask())
+}
 
 
 def task_named(name: str) -> Task:
@@ -130,11 +175,9 @@ def task_named(name: str) -> Task:
 
 
 class GoalQuadrant(gym.Wrapper):
-    """Goals restricted to one quadrant: every goal's offset from the previous one (from the start, for the
-    first) gets the signs of `quadrant`. Each coordinate of the task's offsets is uniform on a symmetric
-    interval, so |offset| with those signs is uniform on the quadrant's square, and a quarter turn (a
-    mirror, for C2) maps the task of one quadrant onto the task of another. `quadrant=None` leaves the task as it is.
-    """
+    """Goals restricted to one quadrant (`Task.restrict_to_quadrant`), so that the group (a quarter turn, a
+    mirror for C2) maps the task of one quadrant onto the task of another. `quadrant=None` leaves the task as
+    it is."""
 
     def __init__(self, env: gym.Env, task: Task, quadrant: int | None = None):
         super().__init__(env)
@@ -146,9 +189,7 @@ class GoalQuadrant(gym.Wrapper):
         if self.quadrant is None:
             return obs, info
         u, task = self.env.unwrapped, self.task
-        origin = task.goal_origin(u)
-        offsets = np.diff(np.vstack([origin, task.goals(u)]), axis=0)
-        task.set_goals(u, origin + np.cumsum(np.abs(offsets) * QUADRANT_SIGNS[self.quadrant], axis=0))
+        task.restrict_to_quadrant(u, self.quadrant)
         goal = task.current_goal(u)
         info["goal"] = goal
         return task.with_goal(obs, goal), info

@@ -289,5 +289,6 @@ register(
         walls=BranchingMazeEnv.walls,
         dead_ends=BranchingMazeEnv.dead_ends,
         scripted_waypoints=BranchingMazeEnv.scripted_waypoints,
+        tasks=("maze-goal",),
     )
 )
