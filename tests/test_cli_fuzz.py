@@ -64,7 +64,11 @@ class TooLong(BaseException):
 # where each command's long work begins (module, attribute path): the first epoch's collection, the first
 # rollout, the sweep's runs; everything before it runs for real
 LONG_WORK = {
-    "train": [("gisd.training.trainer", "Trainer.collect_epoch")],
+    # the step-0 evaluation (48 rollouts: seconds on the Quadruped), then the first epoch's collection
+    "train": [
+        ("gisd.training.trainer", "Trainer.evaluate_at_start"),
+        ("gisd.training.trainer", "Trainer.collect_epoch"),
+    ],
     "eval": [("gisd.evaluation.evaluate", "rollout_skills")],
     "report": [("gisd.evaluation.evaluate", "rollout_skills")],
     "downstream": [("gisd.downstream.run", "Downstream.collect_epoch")],
@@ -374,6 +378,12 @@ def bounded(monkeypatch):
         raise WorkStarts
 
     real_collect, real_check = trainer.Trainer.collect_epoch, checker.check_symmetry
+    real_start = trainer.Trainer.evaluate_at_start
+
+    def arena_start(self, writer):
+        if self.cfg.env != "arena":
+            raise WorkStarts
+        return real_start(self, writer)
 
     def first_arena_epoch(self):
         if self.epoch > 0 or self.cfg.env != "arena":
@@ -385,7 +395,7 @@ def bounded(monkeypatch):
             raise WorkStarts
         return real_check(env, samples=samples, reset_samples=reset_samples, **kwargs)
 
-    quick = {real_collect: first_arena_epoch, real_check: check_if_small}
+    quick = {real_collect: first_arena_epoch, real_check: check_if_small, real_start: arena_start}
     for places in LONG_WORK.values():
         for module, attr in places:
             owner = importlib.import_module(module)
