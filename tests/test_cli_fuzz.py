@@ -447,7 +447,8 @@ def test_a_handful_of_command_lines_through_the_real_entry_point(folders):
     cases = [  # (argv, exit code, text in the output, stdout to /dev/full)
         (["train", *tiny, "--steps", "800", "--out", str(fresh / "sub-ok")], 0, "done: 800 env steps", False),
         (["train", *tiny, "lr=inf", "--out", str(fresh / "sub-inf")], 2, "expected a finite number", False),
-        (["eval", str(folders["root"] / "missing")], 2, "missing", False),
+        # not root/missing: the fuzzed command lines may have trained a run into that one
+        (["eval", str(folders["root"] / "never-created")], 2, "never-created", False),
         (["--debug", "train", *tiny, "--steps", "800", "--out", "/dev/full/run"], 1, "Traceback", False),
         (
             ["check-symmetry", "--env", "arena", "--samples", "2", "--reset-samples", "0"],
