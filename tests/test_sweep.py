@@ -283,3 +283,24 @@ def test_two_sweeps_never_pin_runs_to_the_same_cores(tmp_path):
     assert again == [0]
     for f in files + second_files:
         f.close()
+
+
+def test_a_sigterm_to_the_sweep_stops_its_runs_at_a_checkpoint(tmp_path):
+    """A scheduler's SIGTERM reaches the sweep process only: the sweep passes it on to the running run, which
+    checkpoints and stops, and the sweep exits 130 with the run reported as stopped (no orphan, no traceback)."""
+    out = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "gisd.cli", "sweep", "--env", "arena", "--algos", "metra", "--seeds", "0"]
+    cmd += ["--steps", "400000", "--out", str(out), "--workers", "1", "--threads", "1"]
+    cmd += ["--set", "hidden=16,16", "learning_starts=0", "eval_every=1000", "eval_at_start=false"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    metrics = out / "arena-metra-seed0" / "metrics.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and (not metrics.exists() or len(metrics.read_text().splitlines()) < 3):
+        time.sleep(0.2)
+    assert metrics.exists(), "the run never started"
+    proc.send_signal(signal.SIGTERM)
+    output, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 130, output
+    assert "stopped" in output and "Traceback" not in output, output
+    assert list((out / "arena-metra-seed0").glob("ckpt_*.pt")), "the stopped run left no checkpoint"

@@ -7,6 +7,7 @@ from __future__ import annotations
 import fcntl
 import multiprocessing as mp
 import os
+import signal
 import tempfile
 from multiprocessing.connection import wait
 from pathlib import Path
@@ -53,8 +54,12 @@ def claim_cores(wanted: int, cores: list[int], folder: Path | None = None) -> tu
 def _worker(item, cores: list[int] | None, conn) -> None:
     if cores:  # the run's own cores: MuJoCo's and torch's threads stay off the other runs'
         os.sched_setaffinity(0, cores)
-    conn.send(run_item(item))
-    conn.close()
+    results = run_item(item)
+    try:
+        conn.send(results)
+        conn.close()
+    except (BrokenPipeError, EOFError, OSError):  # the sweep has gone; the run folders hold what the runs did
+        pass
 
 
 def run_local(items: list, workers: int | None, report: Report) -> list[RunResult]:
@@ -87,6 +92,21 @@ class LocalPool:
         report(f"  {workers} worker process(es), {self.threads} thread(s) each{pinned}")
 
     def run(self) -> list[RunResult]:
+        # a SIGTERM to the sweep (a scheduler's, or `kill`) goes on to the running runs, which checkpoint and
+        # stop; the sweep waits for them as after a Ctrl-C
+        previous = signal.signal(signal.SIGTERM, self._forward_term)
+        try:
+            return self._run()
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+
+    def _forward_term(self, signum, frame) -> None:
+        for p, *_ in self.running.values():
+            if p.is_alive():
+                os.kill(p.pid, signal.SIGTERM)
+        raise KeyboardInterrupt
+
+    def _run(self) -> list[RunResult]:
         try:
             while self.pending or self.running:
                 # a run stopped by a signal means the sweep is being stopped (by a scheduler, or a Ctrl-C this
