@@ -177,11 +177,7 @@ class Downstream(EpochLoop):
             actor,
             critic,
             skill_dim=D,
-            lr=cfg.lr,
-            discount=cfg.discount,
-            tau=cfg.tau,
-            alpha_init=cfg.alpha_init,
-            target_entropy=-cfg.target_entropy_scale * D,
+            **cfg.sac_arguments(D),
             device=self.device,
         )
 

@@ -80,6 +80,16 @@ class SacSettings:
     target_entropy_scale: float = 0.5
     """Target entropy = -scale · (action dimension) (METRA: half of it)."""
 
+    def sac_arguments(self, action_dim: int) -> dict:
+        """The SAC learner's keyword arguments (`gisd.agents.sac.SoftActorCritic`) for actions of `action_dim`."""
+        return dict(
+            lr=self.lr,
+            discount=self.discount,
+            tau=self.tau,
+            alpha_init=self.alpha_init,
+            target_entropy=-self.target_entropy_scale * action_dim,
+        )
+
     def validate_sac(self) -> None:
         check_positive(self, ("grad_steps", "buffer_size", "batch_size"))
         if self.learning_starts < 0:
