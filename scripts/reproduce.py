@@ -1,7 +1,7 @@
 """Re-run the committed short result in docs/results/reproduce/ and check that it is bit-identical.
 
     python scripts/reproduce.py            # retrain into a temporary folder and compare: exit 0 "bit-identical", else 1
-    python scripts/reproduce.py --update   # regenerate the committed result with the installed code
+    python scripts/reproduce.py --update   # regenerate the committed result for this CPU with the installed code
 
 The run is `COMMAND` (a 4,800-step GISD run on the arena, evaluated every epoch), on the CPU with one
 thread, so that float summation order is fixed. Its metrics.csv is compared with the committed one cell by
@@ -9,6 +9,12 @@ cell as text, that is byte for byte once the timing columns (sps, wall_time) are
 differing row and column are printed. A rerun that differs is kept for inspection, and the versions,
 commit and threads in which its provenance.json differs from the committed one are listed: a bit-level
 difference means another code path, another library version or another CPU's kernels.
+
+torch picks its CPU kernels by the vector instruction set (`cpu_capability` in provenance.json: AVX2,
+AVX512, ...), and kernels for another set sum in another order, so a result is bit-identical only among CPUs
+of one capability. The committed result for a capability is docs/results/reproduce/<capability>/; the check
+compares with the one for this machine's capability and falls back to docs/results/reproduce/ itself (made
+before the capability was recorded), saying so.
 """
 
 from __future__ import annotations
@@ -27,6 +33,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from itertools import zip_longest
 from pathlib import Path
+
+from gisd.runs import provenance
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = ROOT / "docs" / "results" / "reproduce"
@@ -110,10 +118,16 @@ def provenance_changes(committed: dict | None, rerun: dict | None) -> list[str]:
     """What the rerun's provenance.json says differently from the committed one (the time of day aside)."""
     if not committed or not rerun:
         return ["no provenance.json to compare"]
-    keys = [k for k in committed if k not in ("recorded_at", "resumes")]
+    keys = [k for k in {**committed, **rerun} if k not in ("recorded_at", "resumes")]
     return [
         f"{k}: {committed.get(k)!r} committed, {rerun.get(k)!r} here" for k in keys if committed.get(k) != rerun.get(k)
     ]
+
+
+def reference_for(capability: str, root: Path = REFERENCE) -> Path:
+    """The committed result for CPUs of `capability` (root/<capability>/), else root itself."""
+    folder = root / capability
+    return folder if (folder / "metrics.csv").is_file() else root
 
 
 def train(out: Path) -> None:
@@ -129,8 +143,14 @@ def _json(path: Path) -> dict | None:
         return None
 
 
-def check(reference: Path = REFERENCE, rerun: Callable[[Path], None] = train) -> int:
-    """Retrain into a temporary folder and compare with `reference`: 0 when bit-identical, else 1."""
+def check(reference: Path | None = None, rerun: Callable[[Path], None] = train) -> int:
+    """Retrain into a temporary folder and compare with `reference` (default: the committed result for this
+    CPU's capability): 0 when bit-identical, else 1."""
+    if reference is None:
+        capability = provenance.cpu_capability()
+        reference = reference_for(capability)
+        if reference == REFERENCE:
+            print(f"no committed result for {capability} CPUs: comparing with {reference}, made on another CPU")
     expected = (reference / "metrics.csv").read_text()
     folder = Path(tempfile.mkdtemp(prefix="gisd-reproduce-"))
     out = folder / "run"
@@ -157,8 +177,10 @@ def check(reference: Path = REFERENCE, rerun: Callable[[Path], None] = train) ->
     return 1
 
 
-def update(reference: Path = REFERENCE, rerun: Callable[[Path], None] = train) -> int:
-    """Retrain and replace the committed result (its files and command.txt) with the new run's."""
+def update(reference: Path | None = None, rerun: Callable[[Path], None] = train) -> int:
+    """Retrain and replace the committed result (its files and command.txt) with the new run's; by default
+    the result for this CPU's capability, docs/results/reproduce/<capability>/."""
+    reference = REFERENCE / provenance.cpu_capability() if reference is None else reference
     with tempfile.TemporaryDirectory(prefix="gisd-reproduce-") as tmp:
         out = Path(tmp) / "run"
         rerun(out)

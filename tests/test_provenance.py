@@ -30,6 +30,8 @@ FIELDS = {
     "numpy",
     "gymnasium",
     "platform",
+    "cpu",
+    "cpu_capability",
     "recorded_at",
     "torch_threads",
     "config_threads",
@@ -65,6 +67,19 @@ def test_describe_names_the_source_the_libraries_and_the_threads():
     assert d["torch"] == torch.__version__ and d["python"] == ".".join(map(str, sys.version_info[:3]))
     assert d["torch_threads"] == torch.get_num_threads()
     assert all(d[k] not in ("", None) for k in ("mujoco", "numpy", "gymnasium"))
+    assert d["cpu_capability"] == str(torch.backends.cpu.get_cpu_capability())
+    assert d["cpu"] not in ("", None)
+
+
+def test_the_cpu_model_is_read_from_cpuinfo_and_is_unknown_without_one(tmp_path, monkeypatch):
+    cpuinfo = tmp_path / "cpuinfo"
+    cpuinfo.write_text("processor\t: 0\nvendor_id\t: X\nmodel name\t: Some CPU 9000\nflags\t: fpu\n")
+    real_path = provenance.Path
+    monkeypatch.setattr(provenance, "Path", lambda p: cpuinfo if p == "/proc/cpuinfo" else real_path(p))
+    assert provenance.cpu_model() == "Some CPU 9000"
+    cpuinfo.write_text("processor\t: 0\n")
+    monkeypatch.setattr(provenance.platform, "processor", lambda: "")
+    assert provenance.cpu_model() == "unknown"
 
 
 def test_the_commit_is_the_checkout_s_when_the_package_sits_in_one():
@@ -215,3 +230,20 @@ def test_the_check_exits_1_on_a_difference_and_0_with_bit_identical(tmp_path, ca
     assert reproduce.check(reference, rerun_writing(METRICS.replace("83", "84"))) == 1
     out = capsys.readouterr().out
     assert "not bit-identical" in out and "epoch 2" in out and "coverage" in out
+
+
+def test_the_committed_result_is_the_one_for_this_cpu_s_capability_when_there_is_one(tmp_path):
+    (tmp_path / "metrics.csv").write_text(METRICS)
+    assert reproduce.reference_for("AVX2", tmp_path) == tmp_path
+    (tmp_path / "AVX2").mkdir()
+    assert reproduce.reference_for("AVX2", tmp_path) == tmp_path  # a folder without a result does not count
+    (tmp_path / "AVX2" / "metrics.csv").write_text(METRICS)
+    assert reproduce.reference_for("AVX2", tmp_path) == tmp_path / "AVX2"
+    assert reproduce.reference_for("AVX512", tmp_path) == tmp_path
+
+
+def test_the_provenance_lines_name_a_field_only_one_side_records():
+    old = {"torch": "2.13.0", "recorded_at": "then"}
+    new = {"torch": "2.13.0", "cpu_capability": "AVX2", "recorded_at": "now"}
+    assert reproduce.provenance_changes(old, new) == ["cpu_capability: None committed, 'AVX2' here"]
+    assert reproduce.provenance_changes(new, new) == []

@@ -2,7 +2,8 @@
 
     {"git_commit": "4dc54a4…", "git_dirty": false, "python": "3.11.9", "torch": "2.13.0+cpu",
      "mujoco": "3.3.0", "numpy": "2.2.6", "gymnasium": "1.2.0", "platform": "Linux-6.1.0-x86_64-with-glibc2.36",
-     "recorded_at": "2025-01-01T12:00:00+00:00", "torch_threads": 1, "config_threads": 1,
+     "cpu": "AMD EPYC", "cpu_capability": "AVX2", "recorded_at": "2025-01-01T12:00:00+00:00",
+     "torch_threads": 1, "config_threads": 1,
      "resumes": [{…the same fields…, "resumed_at": 16000}]}
 
 The top level is written once, when the folder is created; every `--resume` appends an entry to
@@ -11,6 +12,11 @@ another thread count says so. The commit is that of the checkout the installed `
 imported from, and `git_dirty` whether that checkout had uncommitted changes (untracked files included);
 both are "unknown" when the package does not sit in a git checkout or git cannot answer. Recording never
 stops a run for want of git or a version; only a folder it cannot write is an error.
+
+`cpu` is the processor's model name and `cpu_capability` the vector instruction set torch's CPU kernels
+were chosen for (`torch.backends.cpu.get_cpu_capability()`: DEFAULT, AVX2, AVX512, ...). Two machines with
+the same code and versions but another capability sum floats in another order, so their runs agree only
+to rounding, and then drift apart.
 """
 
 from __future__ import annotations
@@ -75,6 +81,26 @@ def _version(name: str) -> str:
         return UNKNOWN
 
 
+def cpu_model() -> str:
+    """The processor's model name (Linux's /proc/cpuinfo, else the platform module's), "unknown" when neither says."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "model name" and value.strip():
+                return value.strip()
+    except (OSError, UnicodeDecodeError):
+        pass
+    return platform.processor() or UNKNOWN
+
+
+def cpu_capability() -> str:
+    """The instruction set torch picked its CPU kernels for, "unknown" where this torch cannot say."""
+    try:
+        return str(torch.backends.cpu.get_cpu_capability())
+    except (AttributeError, RuntimeError):
+        return UNKNOWN
+
+
 def describe() -> dict:
     """The source, the software and the thread count this process trains with."""
     commit, dirty = git_state()
@@ -84,6 +110,8 @@ def describe() -> dict:
         "python": platform.python_version(),
         **{name: _version(name) for name in PACKAGES},
         "platform": platform.platform(),
+        "cpu": cpu_model(),
+        "cpu_capability": cpu_capability(),
         "recorded_at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "torch_threads": torch.get_num_threads(),
     }
