@@ -150,7 +150,9 @@ def check(reference: Path | None = None, rerun: Callable[[Path], None] = train) 
         capability = provenance.cpu_capability()
         reference = reference_for(capability)
         if reference == REFERENCE:
-            print(f"no committed result for {capability} CPUs: comparing with {reference}, made on another CPU")
+            print(
+                f"no committed result for {capability} CPUs: comparing with {reference}, whose provenance names no CPU"
+            )
     expected = (reference / "metrics.csv").read_text()
     folder = Path(tempfile.mkdtemp(prefix="gisd-reproduce-"))
     out = folder / "run"
