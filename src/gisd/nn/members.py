@@ -22,6 +22,8 @@ from gisd.nn.precision import no_autocast
 
 FEW_ROWS = 64
 """Below this many rows per member, a layer of members computes member by member (see `member_linear`)."""
+FEW_INPUTS = 64
+"""Below this many input features, a layer of members computes member by member (see `member_linear`)."""
 
 
 def member_linear(x: torch.Tensor, W: torch.Tensor, b: torch.Tensor | None) -> torch.Tensor:
@@ -33,10 +35,11 @@ def member_linear(x: torch.Tensor, W: torch.Tensor, b: torch.Tensor | None) -> t
         x = x.expand(E, *x.shape)
     if x.shape[0] != E:
         raise ValueError(f"an input of {x.shape[0]} members for a layer of {E}")
-    if W.shape[1] == 1 or x.shape[1] < FEW_ROWS:
+    if W.shape[1] == 1 or x.shape[1] < FEW_ROWS or W.shape[2] < FEW_INPUTS:
         # A single output (a critic's value) is a matrix-vector product, and a few rows (acting on a handful of
-        # environments) a small one, which BLAS sums in another order than a batched matrix product: one
-        # product per member keeps each member bit for bit the layer alone
+        # environments) a small one, which BLAS sums in another order than a batched matrix product. So, on
+        # AVX2 CPUs, is the weight gradient of a layer with few inputs (a network's first layer: an observation
+        # and a skill): one product per member keeps each member bit for bit the layer alone
         # (unbind, not indexing: the backward of E selects would fill E zero tensors of the whole input)
         bs = b.unbind(0) if b is not None else [None] * E
         return torch.stack([F.linear(xe, We, be) for xe, We, be in zip(x.unbind(0), W.unbind(0), bs)])
