@@ -19,13 +19,15 @@ import sys
 import numpy as np
 
 import gisd.envs.maze as maze
+from gisd.envs.arena import free_cells
 
+walls = maze.WALLS
 if len(sys.argv) > 1:  # the drawing, without the JSON line of references stored after it
     maze.CHILDREN = maze.parse_tree(open(sys.argv[1]).read().split("{")[0])
+    walls = maze._wall_boxes()
 H = int(maze.HALF_WIDTH)
 FREE = np.zeros((2 * H, 2 * H), dtype=bool)  # cell (i, j) is [i - H, i - H + 1] x [j - H, j - H + 1]
-for x0, x1, y0, y1 in maze._free_boxes():
-    FREE[x0 + H : x1 + H, y0 + H : y1 + H] = True
+FREE[tuple((free_cells(walls, maze.HALF_WIDTH) + H).T)] = True
 SIGNS = [(sx, sy) for sx in (1, -1) for sy in (1, -1)]
 
 
