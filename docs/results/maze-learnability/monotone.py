@@ -23,8 +23,7 @@ from gisd.envs.arena import free_cells
 
 walls = maze.WALLS
 if len(sys.argv) > 1:  # the drawing, without the JSON line of references stored after it
-    maze.CHILDREN = maze.parse_tree(open(sys.argv[1]).read().split("{")[0])
-    walls = maze._wall_boxes()
+    walls = maze.MazeLayout.from_tree(open(sys.argv[1]).read().split("{")[0]).walls
 H = int(maze.HALF_WIDTH)
 FREE = np.zeros((2 * H, 2 * H), dtype=bool)  # cell (i, j) is [i - H, i - H + 1] x [j - H, j - H + 1]
 FREE[tuple((free_cells(walls, maze.HALF_WIDTH) + H).T)] = True

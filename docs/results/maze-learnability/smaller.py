@@ -11,8 +11,6 @@ them (`gisd.evaluation.baselines.reference_coverage`).
 import dataclasses
 import sys
 
-import numpy as np
-
 import gisd.envs.maze as maze
 from gisd.envs import spec as spec_module
 from gisd.evaluation.baselines import reference_coverage
@@ -56,32 +54,27 @@ def drawing(edges, n: int) -> str:
     return "\n".join(rows)
 
 
-def install(tree: str) -> None:
+def install(tree: str) -> maze.MazeLayout:
     """Make `tree` the maze of the environment "maze" in this process (walls, dead ends, scripted skills)."""
-    maze.CHILDREN = maze.parse_tree(tree)
-    maze.PARENT = {m: n for n, ms in maze.CHILDREN.items() for m in ms}
-    leaves = [n for n, ms in maze.CHILDREN.items() if not ms]
-    walls = maze._wall_boxes()
-    dead_ends = np.array(
-        [b for n in leaves for b in maze.box_orbit(maze._box_around(maze.node_centre(n), maze.node_centre(n)))]
-    )
-    scripted = tuple(maze.scripted_waypoints())
+    layout = maze.MazeLayout.from_tree(tree)
+    walls, dead_ends, scripted = layout.walls, layout.dead_ends, layout.scripted_waypoints
     env = maze.BranchingMazeEnv
     env.walls, env.dead_ends, env.scripted_waypoints = walls, dead_ends, scripted
     old = spec_module.SPECS["maze"]
     spec_module.SPECS["maze"] = dataclasses.replace(old, walls=walls, dead_ends=dead_ends, scripted_waypoints=scripted)
+    return layout
 
 
 if __name__ == "__main__":
     for n in map(int, sys.argv[1:]):
         if not 2 <= n <= 9:
             sys.exit(f"n must be 2 to 9 (the committed lattice is 9 nodes wide), got {n}")
-        install(drawing(cut(n), n))
+        layout = install(drawing(cut(n), n))
         r = reference_coverage("maze", draws=5)
         random, straight = r["random"], r["straight-line"]
         print(
             f"{n} x {n} nodes per quadrant: {random['free_cells']} free cells; random actions "
             f"{random['free_frac_mean']:.1%} ({random['free_frac_mean'] * random['free_cells']:.0f} free cells), "
             f"straight-line skills {straight['free_frac_mean']:.1%} "
-            f"({straight['free_frac_mean'] * straight['free_cells']:.0f}), {sum(not ms for ms in maze.CHILDREN.values())} leaves per quadrant"
+            f"({straight['free_frac_mean'] * straight['free_cells']:.0f}), {len(layout.leaves)} leaves per quadrant"
         )

@@ -20,6 +20,12 @@ It has 5,404 free cells. Against them (48 episodes of 200 steps, 10 draws, `gisd
     * 48 scripted skills that drive the tree's corridors lane by lane (`scripted_waypoints`) cover 99.7 %
       and reach all 32 dead ends.
 
+`MazeLayout.from_tree` builds the walls, dead ends and scripted skills of any such quadrant tree. A second
+environment, "maze-traps" (`TrapMazeEnv`, `TRAP_TREE`), uses it for a tree whose first opening off each trunk
+is a dead end one node long and whose trunk then turns and ends, so that every straight-line skill stops in
+one of the two: random actions cover 4.4 % of its 5,404 free cells, straight lines 4.8 %, the scripted skills
+99.9 % and all 40 dead ends.
+
 The dynamics are the arena's (`gisd.envs.arena.point_mass_move`): walls are closed boxes with integer
 corners that the point may touch but never enter, a step slides along them, and because the box set
 maps onto itself under (x, y) → (-y, x), every step commutes exactly with the quarter turns. The boxes
@@ -29,6 +35,7 @@ are all maximal rectangles of the solid cells, so boxes that touch overlap and l
 from __future__ import annotations
 
 from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -118,10 +125,6 @@ def parse_tree(drawing: str) -> dict[Node, list[Node]]:
     return children
 
 
-CHILDREN = parse_tree(TREE)
-PARENT = {m: n for n, ms in CHILDREN.items() for m in ms}
-
-
 def node_centre(node: Node) -> np.ndarray:
     return np.array([4.5 + PITCH * node[0], 0.5 + PITCH * node[1]])
 
@@ -132,10 +135,10 @@ def _box_around(a: np.ndarray, b: np.ndarray) -> tuple[int, int, int, int]:
     return int(lo[0]), int(hi[0]), int(lo[1]), int(hi[1])
 
 
-def _free_boxes() -> list[tuple[int, int, int, int]]:
-    """The hub and every corridor of the four quadrants."""
+def free_boxes(children: dict[Node, list[Node]]) -> list[tuple[int, int, int, int]]:
+    """The hub and every corridor of the four quadrants of the maze whose quadrant tree is `children`."""
     quadrant = [(HUB, 3, -1, 2)]  # the trunk's opening from the hub into node (0, 0)
-    quadrant += [_box_around(node_centre(n), node_centre(m)) for n, ms in CHILDREN.items() for m in [n, *ms]]
+    quadrant += [_box_around(node_centre(n), node_centre(m)) for n, ms in children.items() for m in [n, *ms]]
     return [(-HUB, HUB, -HUB, HUB)] + [b for box in quadrant for b in box_orbit(box)]
 
 
@@ -161,42 +164,33 @@ def _maximal_rectangles(solid: np.ndarray) -> list[tuple[int, int, int, int]]:
     return out
 
 
-def _wall_boxes() -> np.ndarray:
+def wall_boxes(children: dict[Node, list[Node]]) -> np.ndarray:
+    """Wall boxes (x0, x1, y0, y1), one per row, of the maze whose quadrant tree is `children`; the set is
+    closed under quarter turns."""
     # The solid cells of the square with a frame of _MARGIN around it. Their maximal rectangles cover every
     # point whose neighbourhood is solid with some box's interior: a point on a face shared by two boxes
     # lies inside a third, so no seam is left to slide into.
     low = -int(HALF_WIDTH) - _MARGIN
     size = 2 * (int(HALF_WIDTH) + _MARGIN)
     solid = np.ones((size, size), dtype=bool)
-    for x0, x1, y0, y1 in _free_boxes():
+    for x0, x1, y0, y1 in free_boxes(children):
         solid[x0 - low : x1 - low, y0 - low : y1 - low] = False
     return np.array(
         [(i0 + low, i1 + low, j0 + low, j1 + low) for i0, i1, j0, j1 in _maximal_rectangles(solid)], dtype=np.float64
     )
 
 
-WALLS = _wall_boxes()
-"""Wall boxes, one per row as (x0, x1, y0, y1); the set is closed under quarter turns."""
-
-LEAVES = [n for n, ms in CHILDREN.items() if not ms]
-"""The dead-end nodes of one quadrant."""
-DEAD_ENDS = np.array(
-    [b for n in LEAVES for b in box_orbit(_box_around(node_centre(n), node_centre(n)))], dtype=np.float64
-)
-"""The squares (x0, x1, y0, y1) of the 32 dead ends of the maze."""
-
-
 # ---------------------------------------------------------------------- the scripted skills
-def _path(node: Node) -> list[Node]:
+def _path(node: Node, parent: dict[Node, Node]) -> list[Node]:
     out = [node]
     while out[-1] != ROOT:
-        out.append(PARENT[out[-1]])
+        out.append(parent[out[-1]])
     return out[::-1]
 
 
-def _leaf_start(path: list[Node]) -> int:
+def _leaf_start(path: list[Node], children: dict[Node, list[Node]]) -> int:
     """Where the leaf's own corridor begins: the index of the last junction on its path (the root at least)."""
-    return max(k for k, n in enumerate(path[:-1]) if n == ROOT or len(CHILDREN[n]) > 1)
+    return max(k for k, n in enumerate(path[:-1]) if n == ROOT or len(children[n]) > 1)
 
 
 def _lane(vertices: list[np.ndarray], lane: int) -> list[np.ndarray]:
@@ -212,52 +206,120 @@ def _lane(vertices: list[np.ndarray], lane: int) -> list[np.ndarray]:
     return out
 
 
-def _leaf_lines(leaf: Node) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """The centre line from the hub to the far end of the leaf, and the centre line of the leaf's own corridor."""
-    path = _path(leaf)
+def _leaf_lines(path: list[Node], children: dict[Node, list[Node]]) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The centre line from the hub to the far end of the leaf that ends `path`, and the centre line of the
+    leaf's own corridor."""
     centres = [node_centre(n) for n in path]
     far_end = centres[-1] + (centres[-1] - centres[-2]) / PITCH  # the last row of cells of the dead end
-    k = _leaf_start(path)
+    k = _leaf_start(path, children)
     entry = centres[k] + 2 * (centres[k + 1] - centres[k]) / PITCH  # the first row of cells past the junction
     return [ROUTE_START] + centres + [far_end], [entry] + centres[k + 1 :] + [far_end]
 
 
-def scripted_waypoints() -> list[np.ndarray]:
-    """48 skills that cover the maze by following its corridors, as waypoints (K, 2) joined by straight moves.
+def scripted_waypoints(children: dict[Node, list[Node]] | None = None) -> list[np.ndarray]:
+    """Skills that cover the maze by following its corridors, as waypoints (K, 2) joined by straight moves;
+    48 of them for the default tree.
 
     A corridor is three cells wide, so it is covered once it has been driven in its three lanes (-1, 0, 1:
     right, centre, left of the way out). Every leaf has a skill that drives out to its dead end in one lane,
     the lanes taken in turn over the leaves in depth-first order, so that every corridor with three or more
     leaves beyond it is driven in all three; the skill then drives its leaf's own corridor back and forth in
     the two other lanes. A junction with only two leaves beyond misses one lane: one more skill drives that
-    lane out to the end of the longer leaf, which then needs one pass fewer. That is 8 + 4 skills per quadrant,
-    none longer than 177 steps; every waypoint lies on a cell centre and every move stays inside a corridor.
+    lane out to the end of the longer leaf, which then needs one pass fewer. For the default tree that is 8 + 4
+    skills per quadrant, none longer than 177 steps; every waypoint lies on a cell centre and every move stays
+    inside a corridor.
     """
+    children = CHILDREN if children is None else children
+    parent = {m: n for n, ms in children.items() for m in ms}
     leaves = []
     stack = [ROOT]
     while stack:  # depth-first, so that the leaves beyond each junction are consecutive
         n = stack.pop()
-        leaves += [n] if not CHILDREN[n] else []
-        stack += CHILDREN[n][::-1]
+        leaves += [n] if not children[n] else []
+        stack += children[n][::-1]
     out_lane = {leaf: (-1, 0, 1)[k % 3] for k, leaf in enumerate(leaves)}
-    paths = {leaf: _path(leaf) for leaf in leaves}
-    beyond = {n: [leaf for leaf in leaves if n in paths[leaf]] for n in CHILDREN}
+    paths = {leaf: _path(leaf, parent) for leaf in leaves}
+    beyond = {n: [leaf for leaf in leaves if n in paths[leaf]] for n in children}
     relief: dict[Node, int] = {}  # leaf -> the lane driven by a junction's extra skill
-    for junction in (n for n, ms in CHILDREN.items() if len(ms) == 2 and len(beyond[n]) == 2):
+    for junction in (n for n, ms in children.items() if len(ms) == 2 and len(beyond[n]) == 2):
         longer = max(beyond[junction], key=lambda leaf: len(paths[leaf]))
         (relief[longer],) = {-1, 0, 1} - {out_lane[leaf] for leaf in beyond[junction]}
     quadrant = []
     for leaf in leaves:
-        line, own = _leaf_lines(leaf)
+        line, own = _leaf_lines(paths[leaf], children)
         lane = out_lane[leaf]
         waypoints = _lane(line, lane)
         passes = sorted(({-1, 0, 1} - {lane, relief.get(leaf)}), key=lambda other: (abs(other - lane), other))
         for k, other in enumerate(passes):
             waypoints += _lane(own, other)[::-1] if k % 2 == 0 else _lane(own, other)
         quadrant.append(np.array(waypoints))
-    quadrant += [np.array(_lane(_leaf_lines(leaf)[0], lane)) for leaf, lane in relief.items()]
+    quadrant += [np.array(_lane(_leaf_lines(paths[leaf], children)[0], lane)) for leaf, lane in relief.items()]
     # (x, y) -> (-y, x), applied 0..3 times
     return [w @ np.linalg.matrix_power(np.array([[0.0, 1.0], [-1.0, 0.0]]), g) for g in range(4) for w in quadrant]
+
+
+@dataclass(frozen=True)
+class MazeLayout:
+    """Everything the maze of one quadrant tree is made of: its corridors' tree, walls, dead ends and scripted skills."""
+
+    tree: str
+    children: dict[Node, list[Node]]
+    walls: np.ndarray
+    leaves: list[Node]
+    dead_ends: np.ndarray
+    """The squares (x0, x1, y0, y1) of the maze's dead ends, a C4 orbit of each leaf's."""
+    scripted_waypoints: tuple[np.ndarray, ...]
+
+    @classmethod
+    def from_tree(cls, tree: str) -> MazeLayout:
+        children = parse_tree(tree)
+        leaves = [n for n, ms in children.items() if not ms]
+        dead_ends = [b for n in leaves for b in box_orbit(_box_around(node_centre(n), node_centre(n)))]
+        return cls(
+            tree=tree,
+            children=children,
+            walls=wall_boxes(children),
+            leaves=leaves,
+            dead_ends=np.array(dead_ends, dtype=np.float64),
+            scripted_waypoints=tuple(scripted_waypoints(children)),
+        )
+
+
+TRAP_TREE = """
+o-o o-o-o o o-o o
+  |     | | | | |
+o-o o-o o o o o o
+|   | | | | | | |
+o-o-o o o o o o o
+      | | |   | |
+o-o-o-o o o o o o
+|     | | | | | |
+o-o-o o o o o o o
+    | | | | | | |
+o-o-o o o o o o o
+|   |   | | | | |
+o-o o o-o o o o o
+  | | |   | | | |
+o o o-o o-o o-o o
+| |   | |   |   |
+o-o o o-o-o-o-o-o
+    | | |
+o-o-o-o o-o-o-o-o
+"""
+"""The quadrant tree of the trap maze (`TrapMazeEnv`), drawn as `TREE` is: the first opening off the trunk on
+either side is a dead end one node long, (1, 0) and (1, 1), so that a straight-line skill ends in one; every
+other corridor hangs off (0, 2)."""
+
+CHILDREN = parse_tree(TREE)
+PARENT = {m: n for n, ms in CHILDREN.items() for m in ms}
+LAYOUT = MazeLayout.from_tree(TREE)
+WALLS = LAYOUT.walls
+"""Wall boxes, one per row as (x0, x1, y0, y1); the set is closed under quarter turns."""
+LEAVES = LAYOUT.leaves
+"""The dead-end nodes of one quadrant."""
+DEAD_ENDS = LAYOUT.dead_ends
+"""The squares (x0, x1, y0, y1) of the 32 dead ends of the maze."""
+TRAP_LAYOUT = MazeLayout.from_tree(TRAP_TREE)
 
 
 class BranchingMazeEnv(PlanarArenaEnv):
@@ -272,7 +334,7 @@ class BranchingMazeEnv(PlanarArenaEnv):
     """The square inside the outer wall (8,836 cells, of which 5,404 are free)."""
     walls = WALLS
     dead_ends = DEAD_ENDS
-    scripted_waypoints = tuple(scripted_waypoints())
+    scripted_waypoints = LAYOUT.scripted_waypoints
 
 
 # The maze is the arena's benchmark grown to branching corridors: the same small networks, a longer run, all of it buffered.
@@ -290,5 +352,30 @@ register(
         dead_ends=BranchingMazeEnv.dead_ends,
         scripted_waypoints=BranchingMazeEnv.scripted_waypoints,
         tasks=("maze-goal",),
+    )
+)
+
+
+class TrapMazeEnv(BranchingMazeEnv):
+    """The trap maze: the maze's walls for `TRAP_TREE`, whose first openings are dead ends."""
+
+    walls = TRAP_LAYOUT.walls
+    dead_ends = TRAP_LAYOUT.dead_ends
+    scripted_waypoints = TRAP_LAYOUT.scripted_waypoints
+
+
+register(
+    EnvSpec(
+        name="maze-traps",
+        id="gisd/TrapMaze-v0",
+        entry_point="gisd.envs.maze:TrapMazeEnv",
+        horizon=EPISODE_STEPS,
+        preset=dict(ARENA_SPEC.preset, steps=300_000, buffer_size=300_000, eval_every=10),
+        gisd=ARENA_SPEC.gisd,
+        vector=ARENA_SPEC.vector,
+        coverage_region=TrapMazeEnv.coverage_region,
+        walls=TrapMazeEnv.walls,
+        dead_ends=TrapMazeEnv.dead_ends,
+        scripted_waypoints=TrapMazeEnv.scripted_waypoints,
     )
 )
