@@ -62,21 +62,25 @@ def test_the_drawing_is_a_tree_and_a_drawing_with_a_cycle_is_refused():
         parse_tree("o-\n|\no")
 
 
-def test_every_cell_is_reachable_and_every_dead_end_is_well_within_the_horizon():
+@pytest.mark.parametrize("name", ["maze", "maze-traps"])
+def test_every_cell_is_reachable_and_every_dead_end_is_well_within_the_horizon(name):
     """Breadth-first over the free cells from the start cell, one cell a step (the point moves 1 per axis)."""
+    spec = spec_of(name)
+    free = {tuple(c) for c in free_cells(spec.walls, HALF_WIDTH)}
     dist, queue = {(0, 0): 0}, deque([(0, 0)])
     while queue:
         i, j = queue.popleft()
         for c in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
-            if c in FREE and c not in dist:
+            if c in free and c not in dist:
                 dist[c] = dist[i, j] + 1
                 queue.append(c)
-    assert set(dist) == FREE
+    assert set(dist) == free
     far_ends = [
-        max(dist[c] for c in dist if x0 <= c[0] < x1 and y0 <= c[1] < y1) for x0, x1, y0, y1 in DEAD_ENDS.astype(int)
+        max(dist[c] for c in dist if x0 <= c[0] < x1 and y0 <= c[1] < y1)
+        for x0, x1, y0, y1 in spec.dead_ends.astype(int)
     ]
-    assert max(far_ends) <= 0.6 * EPISODE_STEPS  # 63 to 93 steps: reachable at full speed with room to spare
-    assert spec_of("maze").horizon == EPISODE_STEPS <= 200
+    assert max(far_ends) <= 0.6 * EPISODE_STEPS  # the maze: 63 to 93 steps, at full speed with room to spare
+    assert spec.horizon == EPISODE_STEPS <= 200
 
 
 def wall_adjacent_states(rng) -> np.ndarray:

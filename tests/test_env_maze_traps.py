@@ -1,8 +1,6 @@
 """The trap maze: the maze's construction for another quadrant tree, whose first openings off each trunk are dead
 ends, so that straight-line skills end in them while every far corner stays reachable along the tree."""
 
-from collections import deque
-
 import numpy as np
 import pytest
 
@@ -83,23 +81,6 @@ def test_every_straight_line_ends_in_a_trap_beside_its_trunk():
         traps += [c @ np.linalg.matrix_power(rot, g) for g in range(4)]
     distance = np.min(np.linalg.norm(ends[:, None, :] - np.array(traps)[None], axis=-1), axis=1)
     assert distance.max() <= 1.5 * np.sqrt(2)  # inside the 3 × 3 square of a trap node
-
-
-def test_every_cell_is_reachable_and_every_dead_end_within_the_horizon():
-    dist, queue = {(0, 0): 0}, deque([(0, 0)])
-    while queue:
-        i, j = queue.popleft()
-        for c in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
-            if c in FREE and c not in dist:
-                dist[c] = dist[i, j] + 1
-                queue.append(c)
-    assert set(dist) == FREE
-    far_ends = [
-        max(dist[c] for c in dist if x0 <= c[0] < x1 and y0 <= c[1] < y1)
-        for x0, x1, y0, y1 in TRAP_LAYOUT.dead_ends.astype(int)
-    ]
-    assert max(far_ends) <= 0.6 * EPISODE_STEPS
-    assert spec_of("maze-traps").horizon == EPISODE_STEPS <= 200
 
 
 def test_the_checker_finds_the_declared_symmetry_exact():

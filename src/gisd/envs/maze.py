@@ -337,23 +337,28 @@ class BranchingMazeEnv(PlanarArenaEnv):
     scripted_waypoints = LAYOUT.scripted_waypoints
 
 
-# The maze is the arena's benchmark grown to branching corridors: the same small networks, a longer run, all of it buffered.
-register(
-    EnvSpec(
-        name="maze",
-        id="gisd/BranchingMaze-v0",
-        entry_point="gisd.envs.maze:BranchingMazeEnv",
-        horizon=EPISODE_STEPS,
-        preset=dict(ARENA_SPEC.preset, steps=300_000, buffer_size=300_000, eval_every=10),
-        gisd=ARENA_SPEC.gisd,
-        vector=ARENA_SPEC.vector,
-        coverage_region=BranchingMazeEnv.coverage_region,
-        walls=BranchingMazeEnv.walls,
-        dead_ends=BranchingMazeEnv.dead_ends,
-        scripted_waypoints=BranchingMazeEnv.scripted_waypoints,
-        tasks=("maze-goal",),
+def _register(name: str, id: str, env: type[BranchingMazeEnv], tasks: tuple[str, ...] = ()) -> None:
+    """Register a maze: the arena's benchmark grown to branching corridors, with the same small networks, a
+    longer run, all of it buffered."""
+    register(
+        EnvSpec(
+            name=name,
+            id=id,
+            entry_point=f"gisd.envs.maze:{env.__name__}",
+            horizon=EPISODE_STEPS,
+            preset=dict(ARENA_SPEC.preset, steps=300_000, buffer_size=300_000, eval_every=10),
+            gisd=ARENA_SPEC.gisd,
+            vector=ARENA_SPEC.vector,
+            coverage_region=env.coverage_region,
+            walls=env.walls,
+            dead_ends=env.dead_ends,
+            scripted_waypoints=env.scripted_waypoints,
+            tasks=tasks,
+        )
     )
-)
+
+
+_register("maze", "gisd/BranchingMaze-v0", BranchingMazeEnv, tasks=("maze-goal",))
 
 
 class TrapMazeEnv(BranchingMazeEnv):
@@ -364,18 +369,4 @@ class TrapMazeEnv(BranchingMazeEnv):
     scripted_waypoints = TRAP_LAYOUT.scripted_waypoints
 
 
-register(
-    EnvSpec(
-        name="maze-traps",
-        id="gisd/TrapMaze-v0",
-        entry_point="gisd.envs.maze:TrapMazeEnv",
-        horizon=EPISODE_STEPS,
-        preset=dict(ARENA_SPEC.preset, steps=300_000, buffer_size=300_000, eval_every=10),
-        gisd=ARENA_SPEC.gisd,
-        vector=ARENA_SPEC.vector,
-        coverage_region=TrapMazeEnv.coverage_region,
-        walls=TrapMazeEnv.walls,
-        dead_ends=TrapMazeEnv.dead_ends,
-        scripted_waypoints=TrapMazeEnv.scripted_waypoints,
-    )
-)
+_register("maze-traps", "gisd/TrapMaze-v0", TrapMazeEnv)
