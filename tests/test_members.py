@@ -15,22 +15,30 @@ C4 = CyclicGroup(4)
 REG = regular_representation(C4)
 
 
-@pytest.mark.parametrize("out", [64, 1])  # one output (a critic's value): BLAS takes another path for it
-def test_each_member_of_a_member_linear_is_bitwise_a_single_linear_forward_and_backward(out):
+# Both paths of member_linear: member by member (a single output, few inputs, few outputs, few rows) and one
+# batched product. On AVX2 CPUs the batched weight gradient differs with 4 to 11 outputs and with few inputs.
+@pytest.mark.parametrize("inputs", [6, 39, 64, 128])
+@pytest.mark.parametrize("out", [1, 2, 4, 8, 11, 16, 64, 128])
+@pytest.mark.parametrize("rows", [8, 256])
+def test_each_member_of_a_member_linear_is_bitwise_a_single_linear_forward_and_backward(inputs, out, rows):
     torch.manual_seed(0)
-    singles = [nn.Linear(39, out) for _ in range(3)]
-    layer = MemberLinear(39, out, members=3)
+    singles = [nn.Linear(inputs, out) for _ in range(3)]
+    layer = MemberLinear(inputs, out, members=3)
     with torch.no_grad():
         layer.weight.copy_(torch.stack([s.weight for s in singles]))
         layer.bias.copy_(torch.stack([s.bias for s in singles]))
-    x = torch.randn(3, 256, 39)
+    x = torch.randn(3, rows, inputs, requires_grad=True)
     y = layer(x)
     for e, s in enumerate(singles):
         assert torch.equal(y[e], s(x[e]))
-    y.square().sum().backward()
+    g = torch.randn_like(y)
+    y.backward(g)
     for e, s in enumerate(singles):
-        s(x[e]).square().sum().backward()
-        assert torch.equal(layer.weight.grad[e], s.weight.grad) and torch.equal(layer.bias.grad[e], s.bias.grad)
+        xe = x[e].detach().clone().requires_grad_()
+        s(xe).backward(g[e])
+        assert torch.equal(layer.weight.grad[e], s.weight.grad), "weight gradient"
+        assert torch.equal(layer.bias.grad[e], s.bias.grad), "bias gradient"
+        assert torch.equal(x.grad[e], xe.grad), "input gradient"
 
 
 def test_a_shared_2d_input_reaches_every_member_and_one_member_reads_as_an_ordinary_layer():
@@ -100,7 +108,7 @@ def test_the_twin_critic_is_bitwise_the_two_critics_it_was_built_from(policy):
     env = make("arena")
     sym = symmetry_of(env)
     cfg = preset("arena-metra" if policy == "plain" else "arena-gisd").override(
-        policy=policy, hidden=(32, 32), partial_free_hidden=(16, 16)
+        policy=policy, hidden=(64, 64), partial_free_hidden=(32, 32)
     )
     torch.manual_seed(0)
     agent = build_agent(cfg, env.observation_space.shape, 2, sym, torch.device("cpu"))

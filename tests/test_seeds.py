@@ -25,7 +25,7 @@ VARIANTS = {
 
 def single(name: str, seed: int):
     base, changes = VARIANTS[name]
-    cfg = preset(base).override(hidden=(32, 32), partial_free_hidden=(16, 16), **changes)
+    cfg = preset(base).override(hidden=(64, 64), partial_free_hidden=(32, 32), **changes)
     torch.manual_seed(seed)
     return build_agent(cfg, ENV.observation_space.shape, 2, SYM, torch.device("cpu"))
 
@@ -126,8 +126,8 @@ def tiny(name: str = "metra", **changes):
         steps=3200,
         eval_every=1,
         grad_steps=10,
-        hidden=(32, 32),
-        partial_free_hidden=(16, 16),
+        hidden=(64, 64),  # wide enough for the batched products of member_linear
+        partial_free_hidden=(32, 32),
         threads=1,
         progress=False,
         **variant,

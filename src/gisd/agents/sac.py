@@ -46,7 +46,12 @@ def make_adam(params, lr: float, device: torch.device) -> torch.optim.Adam:
 
     The fused kernel writes the parameters without bumping their version counters, which is how an
     equivariant layer knows its cached weights are stale (`gisd.nn.AssembledModule`): a hook bumps them
-    after every step."""
+    after every step.
+
+    The kernel steps a tensor in vector instructions and its last few numbers one at a time, which round
+    differently: a seed batch's tensor of S members and the same tensor of one run alone can take the two paths.
+    On AVX2 CPUs that happens from S = 4 for 2-number output biases (8 numbers to a vector), and the seeds then
+    part from their single runs in the last digit (the README, on seed batching)."""
     fused = torch.device(device).type in ("cpu", "cuda")
     opt = torch.optim.Adam(params, lr=lr, fused=fused)
     if fused:

@@ -4,7 +4,7 @@ Every layer holds E members: a weight (E, out, in) and a bias (E, out). An input
 the rows x[e]; a 2-D input (B, in) is shared by every member. A member's output, and its gradients, are bit
 for bit what the same layer alone would give, so an ensemble of E networks is E networks, computed together.
 That holds where one batched matmul sums each member's product as a single matmul does; where CPU kernels
-sum otherwise (a single output, a few rows, and on AVX2 the weight gradient of a layer with few inputs),
+sum otherwise (a single output, a few rows, and on AVX2 the weight gradient of a layer with few inputs or few outputs),
 `member_linear` computes member by member instead. tests/test_members.py and tests/test_seeds.py check it on
 the machine they run on.
 
@@ -27,6 +27,8 @@ FEW_ROWS = 64
 """Below this many rows per member, a layer of members computes member by member (see `member_linear`)."""
 FEW_INPUTS = 64
 """Below this many input features, a layer of members computes member by member (see `member_linear`)."""
+FEW_OUTPUTS = 16
+"""Below this many output features, a layer of members computes member by member (see `member_linear`)."""
 
 
 def member_linear(x: torch.Tensor, W: torch.Tensor, b: torch.Tensor | None) -> torch.Tensor:
@@ -38,11 +40,12 @@ def member_linear(x: torch.Tensor, W: torch.Tensor, b: torch.Tensor | None) -> t
         x = x.expand(E, *x.shape)
     if x.shape[0] != E:
         raise ValueError(f"an input of {x.shape[0]} members for a layer of {E}")
-    if W.shape[1] == 1 or x.shape[1] < FEW_ROWS or W.shape[2] < FEW_INPUTS:
+    if W.shape[1] < FEW_OUTPUTS or x.shape[1] < FEW_ROWS or W.shape[2] < FEW_INPUTS:
         # A single output (a critic's value) is a matrix-vector product, and a few rows (acting on a handful of
         # environments) a small one, which BLAS sums in another order than a batched matrix product. So, on
         # AVX2 CPUs, is the weight gradient of a layer with few inputs (a network's first layer: an observation
-        # and a skill): one product per member keeps each member bit for bit the layer alone
+        # and a skill) or with 4 to 11 outputs (an actor's means and log-stds, a skill's coordinates): one
+        # product per member keeps each member bit for bit the layer alone
         # (unbind, not indexing: the backward of E selects would fill E zero tensors of the whole input)
         bs = b.unbind(0) if b is not None else [None] * E
         return torch.stack([F.linear(xe, We, be) for xe, We, be in zip(x.unbind(0), W.unbind(0), bs)])
