@@ -306,9 +306,11 @@ o-o o o-o-o-o-o-o
     | | |
 o-o-o-o o-o-o-o-o
 """
-"""The quadrant tree of the trap maze (`TrapMazeEnv`), drawn as `TREE` is: the first opening off the trunk on
-either side is a dead end one node long, (1, 0) and (1, 1), so that a straight-line skill ends in one; every
-other corridor hangs off (0, 2)."""
+"""The quadrant tree of the trap maze (`TrapMazeEnv`), drawn as `TREE` is. The trunk runs east through (0, 0) to
+(3, 0); its first opening north, at (2, 0), is the dead end (2, 1), and at (3, 0) it turns north and ends. A
+straight-line skill that leans north ends in the dead end, one that leans south in the trunk's last corner;
+every other corridor hangs off (3, 1). The rest of the tree came from an annealing search
+(docs/results/maze-traps/search/)."""
 
 CHILDREN = parse_tree(TREE)
 PARENT = {m: n for n, ms in CHILDREN.items() for m in ms}
