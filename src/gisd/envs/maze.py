@@ -312,9 +312,9 @@ straight-line skill that leans north ends in the dead end, one that leans south 
 every other corridor hangs off (3, 1). The rest of the tree came from an annealing search
 (docs/results/maze-traps/search/)."""
 
-CHILDREN = parse_tree(TREE)
-PARENT = {m: n for n, ms in CHILDREN.items() for m in ms}
 LAYOUT = MazeLayout.from_tree(TREE)
+CHILDREN = LAYOUT.children
+"""The default tree: the children of every node of one quadrant."""
 WALLS = LAYOUT.walls
 """Wall boxes, one per row as (x0, x1, y0, y1); the set is closed under quarter turns."""
 LEAVES = LAYOUT.leaves
