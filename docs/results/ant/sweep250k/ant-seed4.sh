@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# Ant seed 4 of METRA (core 0) and of GISD (core 1), 250k env steps, gisd at 54685db (worktree /work/wt-s13),
+# after the GISD seed-1 sweep (WAIT_PID) ends.
+set -u
+cd /work/wt-s13
+export PYTHONPATH=/work/wt-s13/src OMP_NUM_THREADS=1
+while kill -0 $WAIT_PID 2>/dev/null; do sleep 10; done
+taskset -c 0 python -m gisd.cli sweep --env ant --algos metra --seeds 4 --steps 250000 --out /work/runs13/ant --workers 1 --threads 1 > /work/runs13/ant-metra-s4.log 2>&1 &
+taskset -c 1 python -m gisd.cli sweep --env ant --algos gisd --seeds 4 --steps 250000 --out /work/runs13/ant --workers 1 --threads 1 > /work/runs13/ant-gisd-s4.log 2>&1 &
+wait
+echo ALL DONE
