@@ -113,7 +113,7 @@ def references():
 def test_random_actions_cover_under_5_percent_of_the_free_cells(references):
     r = references["random"]
     assert r["free_cells"] == 5404
-    assert r["free_frac_mean"] + r["free_frac_std"] < 0.05  # 4.4 ± 0.3 % over 10 draws
+    assert r["free_frac_mean"] + r["free_frac_std"] < 0.05  # 4.4 ± 0.4 % over 10 draws
 
 
 def test_straight_lines_cover_under_15_percent_and_reach_only_the_first_dead_ends(references):

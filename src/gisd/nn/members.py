@@ -4,8 +4,8 @@ Every layer holds E members: a weight (E, out, in) and a bias (E, out). An input
 the rows x[e]; a 2-D input (B, in) is shared by every member. A member's output, and its gradients, are bit
 for bit what the same layer alone would give, so an ensemble of E networks is E networks, computed together.
 That holds where one batched matmul sums each member's product as a single matmul does; where CPU kernels
-sum otherwise (a single output, a few rows, and on AVX2 the weight gradient of a layer with few inputs or few outputs),
-`member_linear` computes member by member instead. tests/test_members.py and tests/test_seeds.py check it on
+sum otherwise (a single output, a few rows, and on AVX2 the weight gradient of a layer with few inputs or
+few outputs), `member_linear` computes member by member instead. tests/test_members.py and tests/test_seeds.py check it on
 the machine they run on.
 
 A 2-D input to a one-member layer gives a 2-D output, so a single network reads as an ordinary one.
