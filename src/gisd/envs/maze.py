@@ -164,14 +164,14 @@ def _maximal_rectangles(solid: np.ndarray) -> list[tuple[int, int, int, int]]:
     return out
 
 
-def wall_boxes(children: dict[Node, list[Node]]) -> np.ndarray:
-    """Wall boxes (x0, x1, y0, y1), one per row, of the maze whose quadrant tree is `children`; the set is
-    closed under quarter turns."""
+def wall_boxes(children: dict[Node, list[Node]], half_width: float = HALF_WIDTH) -> np.ndarray:
+    """Wall boxes (x0, x1, y0, y1), one per row, of the maze whose quadrant tree is `children` inside an outer
+    wall at `half_width`; the set is closed under quarter turns."""
     # The solid cells of the square with a frame of _MARGIN around it. Their maximal rectangles cover every
     # point whose neighbourhood is solid with some box's interior: a point on a face shared by two boxes
     # lies inside a third, so no seam is left to slide into.
-    low = -int(HALF_WIDTH) - _MARGIN
-    size = 2 * (int(HALF_WIDTH) + _MARGIN)
+    low = -int(half_width) - _MARGIN
+    size = 2 * (int(half_width) + _MARGIN)
     solid = np.ones((size, size), dtype=bool)
     for x0, x1, y0, y1 in free_boxes(children):
         solid[x0 - low : x1 - low, y0 - low : y1 - low] = False
@@ -264,6 +264,8 @@ class MazeLayout:
 
     tree: str
     children: dict[Node, list[Node]]
+    half_width: float
+    """The outer wall is at |x| = |y| = half_width: 47 for a drawing of 10 rows of nodes, 5 more for each row more."""
     walls: np.ndarray
     leaves: list[Node]
     dead_ends: np.ndarray
@@ -272,13 +274,20 @@ class MazeLayout:
 
     @classmethod
     def from_tree(cls, tree: str) -> MazeLayout:
+        """The maze of a drawn quadrant tree; a lattice point drawn blank is solid. A drawing of R rows of nodes
+        may hold R - 1 columns, so that the four quadrants tile the square inside the outer wall."""
         children = parse_tree(tree)
+        rows = (len(tree.strip("\n").splitlines()) + 1) // 2
+        if max(i for i, _ in children) > rows - 2:
+            raise ValueError(f"a drawing of {rows} rows of nodes holds at most {rows - 1} columns")
+        half_width = float(PITCH * rows - 3)
         leaves = [n for n, ms in children.items() if not ms]
         dead_ends = [b for n in leaves for b in box_orbit(_box_around(node_centre(n), node_centre(n)))]
         return cls(
             tree=tree,
             children=children,
-            walls=wall_boxes(children),
+            half_width=half_width,
+            walls=wall_boxes(children, half_width),
             leaves=leaves,
             dead_ends=np.array(dead_ends, dtype=np.float64),
             scripted_waypoints=tuple(scripted_waypoints(children)),
@@ -312,6 +321,35 @@ straight-line skill that leans north ends in the dead end, one that leans south 
 every other corridor hangs off (3, 1). The rest of the tree came from an annealing search
 (docs/results/maze-traps/search/)."""
 
+ROUND_TREE = """
+o-o-o-o
+      |
+o-o-o-o o o
+      | | |
+o-o-o-o o o o
+      | | | |
+o-o-o-o o o o o
+      | | | | |
+o-o-o-o o o o-o-o
+      | | | |
+o-o-o-o o o o-o-o
+      | | | |
+o-o-o-o o o o-o o-o
+      | | | |   |
+o-o-o-o o-o-o-o o o
+      | |       | |
+o-o-o-o o o-o-o-o-o
+  |   | | |
+o-o o o-o-o-o-o-o-o
+    | | | | | | | |
+o-o-o-o o o o o o o
+"""
+"""The quadrant tree of the round maze (`RoundMazeEnv`): the lattice of 11 rows cut to the nodes within 55 units of
+the start, so that the maze is round and the point farthest along z moves with z. Its trunk is the trap maze's.
+Beyond the trunk's corner (3, 1) every node is reached by a monotone route (east and north moves only), each node
+taking its parent west or south at random (`docs/results/maze-round/design/`); the columns west of the corner hang
+off it as combs."""
+
 LAYOUT = MazeLayout.from_tree(TREE)
 CHILDREN = LAYOUT.children
 """The default tree: the children of every node of one quadrant."""
@@ -322,6 +360,7 @@ LEAVES = LAYOUT.leaves
 DEAD_ENDS = LAYOUT.dead_ends
 """The squares (x0, x1, y0, y1) of the 32 dead ends of the maze."""
 TRAP_LAYOUT = MazeLayout.from_tree(TRAP_TREE)
+ROUND_LAYOUT = MazeLayout.from_tree(ROUND_TREE)
 
 
 class BranchingMazeEnv(PlanarArenaEnv):
@@ -372,3 +411,16 @@ class TrapMazeEnv(BranchingMazeEnv):
 
 
 _register("maze-traps", "gisd/TrapMaze-v0", TrapMazeEnv)
+
+
+class RoundMazeEnv(BranchingMazeEnv):
+    """The round maze: `ROUND_TREE`, inside an outer wall at |x|, |y| = 52, whose corners are solid."""
+
+    half_width = ROUND_LAYOUT.half_width
+    coverage_region = (-half_width, half_width, -half_width, half_width)
+    walls = ROUND_LAYOUT.walls
+    dead_ends = ROUND_LAYOUT.dead_ends
+    scripted_waypoints = ROUND_LAYOUT.scripted_waypoints
+
+
+_register("maze-round", "gisd/RoundMaze-v0", RoundMazeEnv)
