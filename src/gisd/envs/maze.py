@@ -278,8 +278,9 @@ class MazeLayout:
         may hold R - 1 columns, so that the four quadrants tile the square inside the outer wall."""
         children = parse_tree(tree)
         rows = (len(tree.strip("\n").splitlines()) + 1) // 2
-        if max(i for i, _ in children) > rows - 2:
-            raise ValueError(f"a drawing of {rows} rows of nodes holds at most {rows - 1} columns")
+        columns = max(i for i, _ in children) + 1
+        if columns > rows - 1:
+            raise ValueError(f"a drawing with {rows} rows of nodes has room for {rows - 1} columns, not {columns}")
         half_width = float(PITCH * rows - 3)
         leaves = [n for n, ms in children.items() if not ms]
         dead_ends = [b for n in leaves for b in box_orbit(_box_around(node_centre(n), node_centre(n)))]
@@ -322,33 +323,36 @@ every other corridor hangs off (3, 1). The rest of the tree came from an anneali
 (docs/results/maze-traps/search/)."""
 
 ROUND_TREE = """
-o-o-o-o
-      |
+o o o o
+| | | |
 o-o-o-o o o
-      | | |
-o-o-o-o o o o
-      | | | |
+|       | |
+o o o o o o o
+| | | | | | |
 o-o-o-o o o o o
-      | | | | |
-o-o-o-o o o o-o-o
-      | | | |
-o-o-o-o o o o-o-o
-      | | | |
-o-o-o-o o o o-o o-o
-      | | | |   |
-o-o-o-o o-o-o-o o o
-      | |       | |
-o-o-o-o o o-o-o-o-o
-  |   | | |
-o-o o o-o-o-o-o-o-o
-    | | | | | | | |
-o-o-o-o o o o o o o
+|       | | | |
+o o o-o-o-o o-o-o
+| | |       |
+o o o o o-o o-o-o-o
+| | | | |   |
+o o o o-o-o o o-o-o
+| | | |     | |
+o o-o-o-o-o o o o o-o
+| |         | | | |
+o o-o-o-o-o o o o o o
+| |         | | | | |
+o-o-o-o-o-o-o-o-o-o-o
+|                   |
+o-o o-o-o-o-o-o-o-o-o
+  | | | | | | | | | |
+o-o o o o o o o o o o
 """
-"""The quadrant tree of the round maze (`RoundMazeEnv`): the lattice of 11 rows cut to the nodes within 55 units of
-the start, so that the maze is round and the point farthest along z moves with z. Its trunk is the trap maze's.
-Beyond the trunk's corner (3, 1) every node is reached by a monotone route (east and north moves only), each node
-taking its parent west or south at random (`docs/results/maze-round/design/`); the columns west of the corner hang
-off it as combs."""
+"""The quadrant tree of the round maze (`RoundMazeEnv`): the lattice of 12 rows cut to the nodes within 60 units of
+the start, so that the maze is round and the point farthest along z moves with z. Its trunk has a jog: east to
+(1, 0), north to (1, 1), back west to (0, 1) and north to (0, 2), so that a straight line, which never moves
+against z, stops at (1, 0) or (1, 1). From (0, 2) every node is reached by a monotone route (east and north moves
+only) where one exists, each node taking its parent west or south at random
+(`docs/results/maze-round/design/`); the nodes of rows 0 and 1 east of the trunk hang off their north neighbours."""
 
 LAYOUT = MazeLayout.from_tree(TREE)
 CHILDREN = LAYOUT.children
@@ -414,7 +418,7 @@ _register("maze-traps", "gisd/TrapMaze-v0", TrapMazeEnv)
 
 
 class RoundMazeEnv(BranchingMazeEnv):
-    """The round maze: `ROUND_TREE`, inside an outer wall at |x|, |y| = 52, whose corners are solid."""
+    """The round maze: `ROUND_TREE`, inside an outer wall at |x|, |y| = 57, whose corners are solid."""
 
     half_width = ROUND_LAYOUT.half_width
     coverage_region = (-half_width, half_width, -half_width, half_width)

@@ -242,16 +242,27 @@ elif __name__ == "__main__":
     print(best[1], best[2])
 
 
-def monotone_tree(rows, radius, rng, persist=0.5):
+HUB_TRUNK = [((0, 0), (1, 0)), ((0, 0), (0, 1)), ((1, 0), (1, 1))]
+"""A trunk trapped at the hub: its first opening north, at (0, 0), is the dead end (0, 1); at (1, 0) it turns north."""
+HUB_LOCKED = {(0, 0), (1, 0), (0, 1)}
+
+
+JOG_TRUNK = [((0, 0), (1, 0)), ((1, 0), (1, 1)), ((0, 1), (1, 1)), ((0, 1), (0, 2))]
+"""A trunk with a jog: east to (1, 0), north to (1, 1), back west to (0, 1), then north to (0, 2), where the tree
+begins; a straight line, which never moves against z, stops at (1, 0) or (1, 1)."""
+JOG_LOCKED = {(0, 0), (1, 0), (1, 1), (0, 1)}
+
+
+def monotone_tree(rows, radius, rng, persist=0.5, trunk=TRUNK, locked=LOCKED, corner=(3, 1)):
     """A quadrant tree whose every node beyond the trunk's corner (3, 1) is reached from it by a monotone route
     (east and north moves only) where one exists, each node taking its parent west or south at random; the
     nodes west of column 3 and south of row 1 hang off their east or north neighbour."""
     nodes, _ = lattice(rows, radius)
-    tree = list(TRUNK)
+    tree = list(trunk)
     parent = {}
-    inside = sorted((n for n in nodes if n[0] >= 3 and n[1] >= 1 and n != (3, 1)), key=lambda n: n[0] + n[1])
+    inside = sorted((n for n in nodes if n[0] >= corner[0] and n[1] >= corner[1] and n != corner), key=sum)
     for n in inside:
-        options = [p for p in ((n[0] - 1, n[1]), (n[0], n[1] - 1)) if p in nodes and (p == (3, 1) or p in parent)]
+        options = [p for p in ((n[0] - 1, n[1]), (n[0], n[1] - 1)) if p in nodes and (p == corner or p in parent)]
         if len(options) == 2 and n in parent:
             pass
         if len(options) == 2:
@@ -272,12 +283,12 @@ def monotone_tree(rows, radius, rng, persist=0.5):
         tree.append((p, n))
     # the rest: columns 0-2 above the trunk (row >= 1, but for the dead end (2, 1)) hang off their east
     # neighbour, row 0 east of the trunk off its north neighbour, outermost first to innermost
-    rest = [n for n in nodes if n not in parent and n not in LOCKED and n != (3, 1)]
-    done = set(parent) | LOCKED | {(3, 1)}
+    rest = [n for n in nodes if n not in parent and n not in locked and n != corner]
+    done = set(parent) | locked | {corner}
     while rest:
         for n in sorted(rest, key=lambda n: (-n[0], n[1]) if n[1] >= 1 else (n[0], -n[1])):
             cand = [(n[0] + 1, n[1]), (n[0], n[1] + 1), (n[0] - 1, n[1]), (n[0], n[1] - 1)]
-            cand = [c for c in cand if c in done and c not in ((2, 1), (0, 0), (1, 0), (2, 0), (3, 0))]
+            cand = [c for c in cand if c in done and c not in locked]
             if cand:
                 parent[n] = cand[0]
                 tree.append((cand[0], n))
