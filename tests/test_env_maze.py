@@ -62,11 +62,11 @@ def test_the_drawing_is_a_tree_and_a_drawing_with_a_cycle_is_refused():
         parse_tree("o-\n|\no")
 
 
-@pytest.mark.parametrize("name", ["maze", "maze-traps"])
+@pytest.mark.parametrize("name", ["maze", "maze-traps", "maze-round"])
 def test_every_cell_is_reachable_and_every_dead_end_is_well_within_the_horizon(name):
     """Breadth-first over the free cells from the start cell, one cell a step (the point moves 1 per axis)."""
     spec = spec_of(name)
-    free = {tuple(c) for c in free_cells(spec.walls, HALF_WIDTH)}
+    free = {tuple(c) for c in free_cells(spec.walls, spec.coverage_region[1])}
     dist, queue = {(0, 0): 0}, deque([(0, 0)])
     while queue:
         i, j = queue.popleft()
