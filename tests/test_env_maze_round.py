@@ -11,7 +11,6 @@ from gisd.envs.checker import check_symmetry
 from gisd.envs.maze import (
     EPISODE_STEPS,
     ROUND_LAYOUT,
-    ROUND_TREE,
     TREE,
     MazeLayout,
     RoundMazeEnv,
