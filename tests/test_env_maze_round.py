@@ -10,12 +10,11 @@ from gisd.envs.arena import arena_symmetry, free_cells, inside_wall, point_mass_
 from gisd.envs.checker import check_symmetry
 from gisd.envs.maze import (
     EPISODE_STEPS,
-    ROUND_LAYOUT,
     TREE,
     MazeLayout,
-    RoundMazeEnv,
     node_centre,
 )
+from gisd.envs.maze_variants import ROUND_LAYOUT, RoundMazeEnv
 from gisd.evaluation.baselines import reference_coverage, scripted_coverage, straight_lines
 
 HALF = 57.0

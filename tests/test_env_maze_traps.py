@@ -11,13 +11,11 @@ from gisd.envs.maze import (
     EPISODE_STEPS,
     HALF_WIDTH,
     LAYOUT,
-    TRAP_LAYOUT,
-    TRAP_TREE,
     MazeLayout,
-    TrapMazeEnv,
     node_centre,
     parse_tree,
 )
+from gisd.envs.maze_variants import TRAP_LAYOUT, TRAP_TREE, TrapMazeEnv
 from gisd.evaluation.baselines import reference_coverage, scripted_coverage, straight_lines
 from gisd.evaluation.coverage import dead_ends_reached
 

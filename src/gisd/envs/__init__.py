@@ -18,7 +18,7 @@ import gymnasium as gym
 from gisd.envs.spec import DECLARED, SPECS, EnvSpec, env_id, is_user_env, register, spec_of
 from gisd.envs.symmetry import SymmetricEnv, Symmetry, symmetry_of
 
-BUILTIN = ("ant", "ant_multigoals", "quadruped", "arena", "maze", "maze_goal")
+BUILTIN = ("ant", "ant_multigoals", "quadruped", "arena", "maze", "maze_variants", "maze_goal")
 """The modules of gisd.envs that register environments, in the order their short names are listed."""
 for _module in BUILTIN:
     importlib.import_module(f"gisd.envs.{_module}")

@@ -20,11 +20,8 @@ It has 5,404 free cells. Against them (48 episodes of 200 steps, 10 draws, `gisd
     * 48 scripted skills that drive the tree's corridors lane by lane (`scripted_waypoints`) cover 99.7 %
       and reach all 32 dead ends.
 
-`MazeLayout.from_tree` builds the walls, dead ends and scripted skills of any such quadrant tree. A second
-environment, "maze-traps" (`TrapMazeEnv`, `TRAP_TREE`), uses it for a tree whose first opening off each trunk
-is a dead end one node long and whose trunk then turns and ends, so that every straight-line skill stops in
-one of the two: random actions cover 4.4 % of its 5,404 free cells, straight lines 4.8 %, the scripted skills
-99.9 % and all 40 dead ends.
+`MazeLayout.from_tree` builds the walls, dead ends and scripted skills of any such quadrant tree. `gisd.envs.maze_variants`
+uses it for two more mazes, "maze-traps" and "maze-round".
 
 The dynamics are the arena's (`gisd.envs.arena.point_mass_move`): walls are closed boxes with integer
 corners that the point may touch but never enter, a step slides along them, and because the box set
@@ -295,65 +292,6 @@ class MazeLayout:
         )
 
 
-TRAP_TREE = """
-o-o o-o-o o o-o o
-  |     | | | | |
-o-o o-o o o o o o
-|   | | | | | | |
-o-o-o o o o o o o
-      | | |   | |
-o-o-o-o o o o o o
-|     | | | | | |
-o-o-o o o o o o o
-    | | | | | | |
-o-o-o o o o o o o
-|   |   | | | | |
-o-o o o-o o o o o
-  | | |   | | | |
-o o o-o o-o o-o o
-| |   | |   |   |
-o-o o o-o-o-o-o-o
-    | | |
-o-o-o-o o-o-o-o-o
-"""
-"""The quadrant tree of the trap maze (`TrapMazeEnv`), drawn as `TREE` is. The trunk runs east through (0, 0) to
-(3, 0); its first opening north, at (2, 0), is the dead end (2, 1), and at (3, 0) it turns north and ends. A
-straight-line skill that leans north ends in the dead end, one that leans south in the trunk's last corner;
-every other corridor hangs off (3, 1). The rest of the tree came from an annealing search
-(docs/results/maze-traps/search/)."""
-
-ROUND_TREE = """
-o o o o
-| | | |
-o-o-o-o o o
-|       | |
-o o o o o o o
-| | | | | | |
-o-o-o-o o o o o
-|       | | | |
-o o o-o-o-o o-o-o
-| | |       |
-o o o o o-o o-o-o-o
-| | | | |   |
-o o o o-o-o o o-o-o
-| | | |     | |
-o o-o-o-o-o o o o o-o
-| |         | | | |
-o o-o-o-o-o o o o o o
-| |         | | | | |
-o-o-o-o-o-o-o-o-o-o-o
-|                   |
-o-o o-o-o-o-o-o-o-o-o
-  | | | | | | | | | |
-o-o o o o o o o o o o
-"""
-"""The quadrant tree of the round maze (`RoundMazeEnv`): the lattice of 12 rows cut to the nodes within 60 units of
-the start, so that the maze is round and the point farthest along z moves with z. Its trunk has a jog: east to
-(1, 0), north to (1, 1), back west to (0, 1) and north to (0, 2), so that a straight line, which never moves
-against z, stops at (1, 0) or (1, 1). From (0, 2) every node is reached by a monotone route (east and north moves
-only) where one exists, each node taking its parent west or south at random
-(`docs/results/maze-round/design/`); the nodes of rows 0 and 1 east of the trunk hang off their north neighbours."""
-
 LAYOUT = MazeLayout.from_tree(TREE)
 CHILDREN = LAYOUT.children
 """The default tree: the children of every node of one quadrant."""
@@ -363,8 +301,6 @@ LEAVES = LAYOUT.leaves
 """The dead-end nodes of one quadrant."""
 DEAD_ENDS = LAYOUT.dead_ends
 """The squares (x0, x1, y0, y1) of the 32 dead ends of the maze."""
-TRAP_LAYOUT = MazeLayout.from_tree(TRAP_TREE)
-ROUND_LAYOUT = MazeLayout.from_tree(ROUND_TREE)
 
 
 class BranchingMazeEnv(PlanarArenaEnv):
@@ -382,14 +318,14 @@ class BranchingMazeEnv(PlanarArenaEnv):
     scripted_waypoints = LAYOUT.scripted_waypoints
 
 
-def _register(name: str, id: str, env: type[BranchingMazeEnv], tasks: tuple[str, ...] = ()) -> None:
+def register_maze(name: str, id: str, env: type[BranchingMazeEnv], tasks: tuple[str, ...] = ()) -> None:
     """Register a maze: the arena's benchmark grown to branching corridors, with the same small networks, a
     longer run, all of it buffered."""
     register(
         EnvSpec(
             name=name,
             id=id,
-            entry_point=f"gisd.envs.maze:{env.__name__}",
+            entry_point=f"{env.__module__}:{env.__name__}",
             horizon=EPISODE_STEPS,
             preset=dict(ARENA_SPEC.preset, steps=300_000, buffer_size=300_000, eval_every=10),
             gisd=ARENA_SPEC.gisd,
@@ -403,28 +339,4 @@ def _register(name: str, id: str, env: type[BranchingMazeEnv], tasks: tuple[str,
     )
 
 
-_register("maze", "gisd/BranchingMaze-v0", BranchingMazeEnv, tasks=("maze-goal",))
-
-
-class TrapMazeEnv(BranchingMazeEnv):
-    """The trap maze: the maze's walls for `TRAP_TREE`, whose first openings are dead ends."""
-
-    walls = TRAP_LAYOUT.walls
-    dead_ends = TRAP_LAYOUT.dead_ends
-    scripted_waypoints = TRAP_LAYOUT.scripted_waypoints
-
-
-_register("maze-traps", "gisd/TrapMaze-v0", TrapMazeEnv)
-
-
-class RoundMazeEnv(BranchingMazeEnv):
-    """The round maze: `ROUND_TREE`, inside an outer wall at |x|, |y| = 57, whose corners are solid."""
-
-    half_width = ROUND_LAYOUT.half_width
-    coverage_region = (-half_width, half_width, -half_width, half_width)
-    walls = ROUND_LAYOUT.walls
-    dead_ends = ROUND_LAYOUT.dead_ends
-    scripted_waypoints = ROUND_LAYOUT.scripted_waypoints
-
-
-_register("maze-round", "gisd/RoundMaze-v0", RoundMazeEnv)
+register_maze("maze", "gisd/BranchingMaze-v0", BranchingMazeEnv, tasks=("maze-goal",))
