@@ -4,7 +4,7 @@
 
 A tree is scored by what 48 skills that end at the free cell farthest along z would cover (the monotone-route
 proxy of ../../maze-learnability/monotone.py), against the straight-line and random references, under the
-constraints of the issue: random < 5 %, straight < 15 %, scripted skills of <= 200 steps.
+maze's targets: random < 5 %, straight < 15 %, scripted skills of <= 200 steps.
 """
 
 import json
