@@ -66,10 +66,21 @@ def assert_finished(run: Path, steps: int) -> None:
     assert epochs == list(range(0, steps // 800 + 1)), f"{run.name}: epochs {epochs}"  # the step-0 evaluation first
 
 
+def free_ports(n: int) -> list[int]:
+    """n distinct free ports: every socket stays bound until all are chosen, since a port released at once may be
+    handed out again by the next bind (Ray refuses two of its components on one port)."""
+    sockets = [socket.socket() for _ in range(n)]
+    try:
+        for s in sockets:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in sockets]
+    finally:
+        for s in sockets:
+            s.close()
+
+
 def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    return free_ports(1)[0]
 
 
 def test_two_seeds_train_in_their_own_worker_processes_and_average_to_mean_and_standard_error(tmp_path, capsys):
@@ -174,7 +185,7 @@ def ray_head():
     token = temp / "auth_token"
     token.write_text(secrets.token_hex(32))
     env = {**os.environ, "RAY_AUTH_TOKEN_PATH": str(token)}
-    port = free_port()
+    port, client_port, agent_port = free_ports(3)
     log = open(temp / "head.log", "w")
     head = subprocess.Popen(
         [
@@ -190,8 +201,8 @@ def ray_head():
             "--include-dashboard=false",
             "--disable-usage-stats",
             f"--temp-dir={temp}",
-            f"--ray-client-server-port={free_port()}",
-            f"--dashboard-agent-listen-port={free_port()}",
+            f"--ray-client-server-port={client_port}",
+            f"--dashboard-agent-listen-port={agent_port}",
             "--object-store-memory=100000000",
         ],
         env=env,
