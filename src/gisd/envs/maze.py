@@ -20,8 +20,9 @@ It has 5,404 free cells. Against them (48 episodes of 200 steps, 10 draws, `gisd
     * 48 scripted skills that drive the tree's corridors lane by lane (`scripted_waypoints`) cover 99.7 %
       and reach all 32 dead ends.
 
-`MazeLayout.from_tree` builds the walls, dead ends and scripted skills of any such quadrant tree. `gisd.envs.maze_variants`
-uses it for two more mazes, "maze-traps" and "maze-round".
+`MazeLayout.from_tree` builds the walls, dead ends and scripted skills of any such quadrant tree, and
+`class M(BranchingMazeEnv, layout=...)` makes it an environment; `gisd.envs.maze_variants` does so for two more
+mazes, "maze-traps" and "maze-round".
 
 The dynamics are the arena's (`gisd.envs.arena.point_mass_move`): walls are closed boxes with integer
 corners that the point may touch but never enter, a step slides along them, and because the box set
@@ -310,12 +311,25 @@ class BranchingMazeEnv(PlanarArenaEnv):
     `gisd.evaluation.baselines`, its `dead_ends` and its `scripted_waypoints`.
     """
 
+    layout = LAYOUT
     half_width = HALF_WIDTH
     coverage_region = (-HALF_WIDTH, HALF_WIDTH, -HALF_WIDTH, HALF_WIDTH)
     """The square inside the outer wall (8,836 cells, of which 5,404 are free)."""
     walls = WALLS
     dead_ends = DEAD_ENDS
     scripted_waypoints = LAYOUT.scripted_waypoints
+
+    def __init_subclass__(cls, layout: MazeLayout | None = None, **kwargs):
+        """`class M(BranchingMazeEnv, layout=L)`: the maze of another quadrant tree, with L's outer wall (and the
+        square inside it as the coverage region), walls, dead ends and scripted skills."""
+        super().__init_subclass__(**kwargs)
+        if layout is not None:
+            cls.layout = layout
+            cls.half_width = layout.half_width
+            cls.coverage_region = (-layout.half_width, layout.half_width, -layout.half_width, layout.half_width)
+            cls.walls = layout.walls
+            cls.dead_ends = layout.dead_ends
+            cls.scripted_waypoints = layout.scripted_waypoints
 
 
 def register_maze(name: str, id: str, env: type[BranchingMazeEnv], tasks: tuple[str, ...] = ()) -> None:

@@ -80,25 +80,15 @@ TRAP_LAYOUT = MazeLayout.from_tree(TRAP_TREE)
 ROUND_LAYOUT = MazeLayout.from_tree(ROUND_TREE)
 
 
-class TrapMazeEnv(BranchingMazeEnv):
+class TrapMazeEnv(BranchingMazeEnv, layout=TRAP_LAYOUT):
     """The trap maze: the maze's walls for `TRAP_TREE`, whose first openings are dead ends."""
-
-    walls = TRAP_LAYOUT.walls
-    dead_ends = TRAP_LAYOUT.dead_ends
-    scripted_waypoints = TRAP_LAYOUT.scripted_waypoints
 
 
 register_maze("maze-traps", "gisd/TrapMaze-v0", TrapMazeEnv)
 
 
-class RoundMazeEnv(BranchingMazeEnv):
+class RoundMazeEnv(BranchingMazeEnv, layout=ROUND_LAYOUT):
     """The round maze: `ROUND_TREE`, inside an outer wall at |x|, |y| = 57, whose corners are solid."""
-
-    half_width = ROUND_LAYOUT.half_width
-    coverage_region = (-half_width, half_width, -half_width, half_width)
-    walls = ROUND_LAYOUT.walls
-    dead_ends = ROUND_LAYOUT.dead_ends
-    scripted_waypoints = ROUND_LAYOUT.scripted_waypoints
 
 
 register_maze("maze-round", "gisd/RoundMaze-v0", RoundMazeEnv)
