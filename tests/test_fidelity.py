@@ -95,7 +95,7 @@ def test_metras_initialisation_is_xavier():
     bound = math.sqrt(6 / (1024 + 1024))
     hidden = hidden.detach()
     assert float(hidden.abs().max()) <= bound and float(hidden.abs().max()) > 0.99 * bound
-    head = actor.mean_head.weight.detach()
+    head = actor.mean_head.weight.detach() / 0.1  # xavier_normal_ex: xavier-normal times 0.1
     assert float(head.std()) == pytest.approx(math.sqrt(2 / (1024 + 8)), rel=0.05)
     assert float(head.abs().max()) > bound  # a normal draw, not bounded by the uniform's edge
     critic = PlainCritic(40, (1024, 1024))

@@ -174,7 +174,9 @@ class Method:
         skill_rep = space.representation if space is not None else None
         skill_dim = self.skill_dim(cfg, space)
         hidden = tuple(cfg.hidden)
-        style = NetworkStyle(actor_activation=cfg.actor_activation, init=cfg.init, log_std=cfg.log_std)
+        style = NetworkStyle(
+            actor_activation=cfg.actor_activation, init=cfg.init, log_std=cfg.log_std, head_scale=cfg.policy_head_scale
+        )
         policy = self.policy
 
         def trunk(equivariant: bool):

@@ -17,7 +17,7 @@ from torch import nn
 
 from gisd.groups import Representation, direct_sum
 from gisd.nn import EquivariantGaussianPolicy, EquivariantMLP, FlipEquivariantCNN, InvariantMLP, PixelEncoder
-from gisd.nn.members import MemberLinear, init_linear, stack_members, unstack_members
+from gisd.nn.members import MemberLinear, init_linear, scale_parameters, stack_members, unstack_members
 from gisd.nn.policy import LOG_STDS, bound_log_std
 
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
@@ -35,11 +35,14 @@ class NetworkStyle:
     :param init: `xavier` (policy: hidden xavier-uniform, heads xavier-normal; φ xavier-uniform; Q
         xavier-normal; every bias zero, so the log-std head starts at log σ = 0) or `torch` (nn.Linear's default).
     :param log_std: `clamp` to σ ∈ [1e-6, e²] (METRA's) or `squash` smoothly into [−5, 2].
+    :param head_scale: the policy's mean and log-std heads start at this multiple of their init (METRA's
+        `xavier_normal_ex`: xavier-normal times 0.1), so that an untrained policy's mean action is near zero.
     """
 
     actor_activation: str = "tanh"
     init: str = "xavier"
     log_std: str = "clamp"
+    head_scale: float = 0.1
 
     def __post_init__(self):
         if self.actor_activation not in ACTIVATIONS:
@@ -48,6 +51,8 @@ class NetworkStyle:
             raise ValueError(f"unknown init {self.init!r}; valid: {', '.join(NETWORK_INITS)}")
         if self.log_std not in LOG_STDS:
             raise ValueError(f"unknown log_std {self.log_std!r}; valid: {', '.join(LOG_STDS)}")
+        if not self.head_scale > 0:
+            raise ValueError(f"head_scale must be > 0, got {self.head_scale}")
 
     @property
     def activation(self):
@@ -174,8 +179,12 @@ class PlainActor(nn.Module):
         init, out_init = style.inits("actor")
         self.trunk = nn.Sequential(*hidden_layers(in_dim, hidden, style.activation, init))
         d = hidden[-1] if len(hidden) else in_dim
-        self.mean_head = init_linear(MemberLinear(d, action_dim, full_precision=True), out_init)
-        self.log_std_head = init_linear(MemberLinear(d, action_dim, full_precision=True), out_init)
+        self.mean_head = scale_parameters(
+            init_linear(MemberLinear(d, action_dim, full_precision=True), out_init), style.head_scale
+        )
+        self.log_std_head = scale_parameters(
+            init_linear(MemberLinear(d, action_dim, full_precision=True), out_init), style.head_scale
+        )
         self.log_std_mode = style.log_std
 
     def forward(self, x):
@@ -201,6 +210,7 @@ class EquivariantActor(PlainActor):
             init=init,
             out_init=out_init,
             log_std=style.log_std,
+            head_scale=style.head_scale,
         )
 
     def forward(self, x):

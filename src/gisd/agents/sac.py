@@ -22,7 +22,7 @@ import torch
 from torch.autograd.graph import increment_version
 
 from gisd.agents import losses
-from gisd.nn import tanh_gaussian_sample
+from gisd.nn import TANH_CORRECTIONS, tanh_gaussian_sample
 from gisd.nn.members import members_of
 from gisd.nn.precision import no_autocast
 
@@ -108,9 +108,13 @@ class SoftActorCritic(Learner):
         tau: float,
         alpha_init: float,
         target_entropy: float,
+        tanh_correction: str = "metra",
         seeds: int | None = None,
     ):
         super().__init__()
+        if tanh_correction not in TANH_CORRECTIONS:
+            raise ValueError(f"unknown tanh_correction {tanh_correction!r}; valid: {', '.join(TANH_CORRECTIONS)}")
+        self.tanh_correction = tanh_correction
         twins = 2 * (seeds or 1)
         if members_of(critic) != twins:
             raise ValueError(
@@ -152,7 +156,7 @@ class SoftActorCritic(Learner):
         )
 
     def sample(self, mean: torch.Tensor, log_std: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return tanh_gaussian_sample(mean, log_std, noise=self.noise(mean))
+        return tanh_gaussian_sample(mean, log_std, noise=self.noise(mean), correction=self.tanh_correction)
 
     def sac_optimizers(self, lr: float, device: torch.device) -> dict[str, torch.optim.Optimizer]:
         return {

@@ -45,6 +45,7 @@ def stack_agents(agents: list[SkillAgent]) -> SkillAgent:
         tau=first.tau,
         alpha_init=1.0,
         target_entropy=first.target_entropy,
+        tanh_correction=first.tanh_correction,
         dual_lam_init=1.0,
         dual_slack=first.dual_slack,
         constraint=first.constraint,

@@ -40,6 +40,7 @@ class SkillAgent(SoftActorCritic):
         tau: float,
         alpha_init: float,
         target_entropy: float,
+        tanh_correction: str = "metra",
         dual_lam_init: float,
         dual_slack: float,
         constraint: str,
@@ -48,7 +49,14 @@ class SkillAgent(SoftActorCritic):
         seeds: int | None = None,
     ):
         super().__init__(
-            actor, critic, discount=discount, tau=tau, alpha_init=alpha_init, target_entropy=target_entropy, seeds=seeds
+            actor,
+            critic,
+            discount=discount,
+            tau=tau,
+            alpha_init=alpha_init,
+            target_entropy=target_entropy,
+            tanh_correction=tanh_correction,
+            seeds=seeds,
         )
         if precision not in PRECISIONS:
             raise ValueError(f"unknown precision {precision!r}; valid: {', '.join(PRECISIONS)}")

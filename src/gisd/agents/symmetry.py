@@ -21,7 +21,8 @@ def agent_symmetry_errors(agent, symmetry, skill_rep, batch: dict) -> dict[str, 
     a = batch["action"].clamp(-0.99, 0.99)
     errs = {"phi": 0.0, "reward": 0.0, "log_prob": 0.0, "critic": 0.0}
     r = losses.skill_reward(agent.phi(obs), agent.phi(nxt), z)
-    lp = tanh_gaussian_log_prob(*agent.actor(obs, z), a)
+    correction = agent.tanh_correction
+    lp = tanh_gaussian_log_prob(*agent.actor(obs, z), a, correction=correction)
     q = agent.critic(obs, z, a)
     scale_lp, scale_q = max(1.0, float(lp.abs().max())), max(1.0, float(q.abs().max()))
     for g in symmetry.group:
@@ -32,7 +33,9 @@ def agent_symmetry_errors(agent, symmetry, skill_rep, batch: dict) -> dict[str, 
             errs["reward"], float((losses.skill_reward(agent.phi(gs), agent.phi(gn), gz) - r).abs().max())
         )
         errs["log_prob"] = max(
-            errs["log_prob"], float((tanh_gaussian_log_prob(*agent.actor(gs, gz), ga) - lp).abs().max()) / scale_lp
+            errs["log_prob"],
+            float((tanh_gaussian_log_prob(*agent.actor(gs, gz), ga, correction=correction) - lp).abs().max())
+            / scale_lp,
         )
         errs["critic"] = max(errs["critic"], float((agent.critic(gs, gz, ga) - q).abs().max()) / scale_q)
     return errs

@@ -135,10 +135,17 @@ class HighLevelSAC(SoftActorCritic):
         tau: float,
         alpha_init: float,
         target_entropy: float,
+        tanh_correction: str = "metra",
         device: torch.device,
     ):
         super().__init__(
-            actor, critic, discount=discount, tau=tau, alpha_init=alpha_init, target_entropy=target_entropy
+            actor,
+            critic,
+            discount=discount,
+            tau=tau,
+            alpha_init=alpha_init,
+            target_entropy=target_entropy,
+            tanh_correction=tanh_correction,
         )
         self.skill_dim = skill_dim
         self.to(device)

@@ -5,7 +5,7 @@ from gisd.nn.check import act, equivariance_error
 from gisd.nn.conv import FlipEquivariantCNN, FlipEquivariantConv2d, PixelEncoder, image_flip
 from gisd.nn.linear import EquivariantLinear
 from gisd.nn.mlp import EquivariantMLP, GroupPooling, InvariantMLP, hidden_representation
-from gisd.nn.policy import EquivariantGaussianPolicy, tanh_gaussian_log_prob, tanh_gaussian_sample
+from gisd.nn.policy import TANH_CORRECTIONS, EquivariantGaussianPolicy, tanh_gaussian_log_prob, tanh_gaussian_sample
 
 __all__ = [
     "AssembledModule",
@@ -21,6 +21,7 @@ __all__ = [
     "equivariance_error",
     "hidden_representation",
     "image_flip",
+    "TANH_CORRECTIONS",
     "tanh_gaussian_log_prob",
     "tanh_gaussian_sample",
 ]

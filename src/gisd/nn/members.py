@@ -111,6 +111,15 @@ def init_linear(layer: nn.Module, init: str, gain: float = 1.0) -> nn.Module:
     return layer
 
 
+def scale_parameters(module: nn.Module, factor: float) -> nn.Module:
+    """Multiply a freshly initialised layer's weights and biases by `factor` in place (METRA's policy heads:
+    `xavier_normal_ex`, its init times 0.1, so that an untrained policy's mean action starts near zero)."""
+    with torch.no_grad():
+        for p in module.parameters():
+            p.mul_(factor)
+    return module
+
+
 def members_of(module: nn.Module) -> int:
     """The members E of a network (every parameter carries them on its first axis)."""
     counts = {m.members for m in module.modules() if hasattr(m, "members") and isinstance(m.members, int)}

@@ -16,38 +16,62 @@ from torch import nn
 
 from gisd.groups import Representation
 from gisd.nn.linear import EquivariantLinear
+from gisd.nn.members import scale_parameters
 from gisd.nn.mlp import Hidden, equivariant_trunk
 
 _LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)
 
 
-def _tanh_gaussian_log_prob_of_u(u: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
-    # log N(u; μ, σ²) - log|det ∂tanh(u)/∂u|, with log(1 - tanh(u)²) = 2 (log 2 - u - softplus(-2u)) for stability
+TANH_CORRECTIONS = ("metra", "exact")
+"""How log|det ∂tanh(u)/∂u| = Σ log(1 − tanh(u)²) enters log π(a): `metra`, log(clip(1 − a², 0, 1) + 1e-6) on
+a = tanh(u) in float32 (garage's tanh_normal.py, METRA's code), which caps each dimension's correction at
+log 1e-6 ≈ −13.8 where the action saturates; or `exact`, 2 (log 2 − u − softplus(−2u)), which agrees with it
+below |u| ≈ 5 and keeps growing beyond. Both are even in u, so both commute with signed permutations."""
+
+
+def tanh_log_det(u: torch.Tensor, correction: str = "metra") -> torch.Tensor:
+    """log(1 − tanh(u)²) per coordinate, as `correction` (one of `TANH_CORRECTIONS`) computes it."""
+    if correction == "exact":
+        return 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))
+    if correction != "metra":
+        raise ValueError(f"unknown tanh correction {correction!r}; valid: {', '.join(TANH_CORRECTIONS)}")
+    a = torch.tanh(u.float())
+    return torch.log((1.0 - a * a).clamp(0.0, 1.0) + 1e-6).to(u.dtype)
+
+
+def _tanh_gaussian_log_prob_of_u(
+    u: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor, correction: str = "metra"
+) -> torch.Tensor:
+    # log N(u; μ, σ²) − log|det ∂tanh(u)/∂u|
     gaussian = -0.5 * ((u - mean) * torch.exp(-log_std)) ** 2 - log_std - _LOG_SQRT_2PI
-    log_det = 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))
-    return (gaussian - log_det).sum(-1)
+    return (gaussian - tanh_log_det(u, correction)).sum(-1)
 
 
 def tanh_gaussian_sample(
-    mean: torch.Tensor, log_std: torch.Tensor, deterministic: bool = False, noise: torch.Tensor | None = None
+    mean: torch.Tensor,
+    log_std: torch.Tensor,
+    deterministic: bool = False,
+    noise: torch.Tensor | None = None,
+    correction: str = "metra",
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """(a, log π(a)) for a = tanh(u), u = μ + σ ε (reparameterised), or u = μ when deterministic.
 
-    log π(a) = Σ_i [log N(u_i; μ_i, σ_i²) - log(1 - tanh(u_i)²)], summed over the last axis.
-    ε ~ N(0, I) is drawn from torch's global generator unless given as `noise`.
+    log π(a) = Σ_i [log N(u_i; μ_i, σ_i²) − log(1 − tanh(u_i)²)], summed over the last axis, the second term
+    as `correction` computes it (`TANH_CORRECTIONS`). ε ~ N(0, I) is drawn from torch's global generator unless
+    given as `noise`.
     """
     if noise is None and not deterministic:
         noise = torch.randn_like(mean)
     u = mean if deterministic else mean + torch.exp(log_std) * noise
-    return torch.tanh(u), _tanh_gaussian_log_prob_of_u(u, mean, log_std)
+    return torch.tanh(u), _tanh_gaussian_log_prob_of_u(u, mean, log_std, correction)
 
 
 def tanh_gaussian_log_prob(
-    mean: torch.Tensor, log_std: torch.Tensor, action: torch.Tensor, eps: float = 1e-6
+    mean: torch.Tensor, log_std: torch.Tensor, action: torch.Tensor, eps: float = 1e-6, correction: str = "metra"
 ) -> torch.Tensor:
     """log π(a) of a given action in (-1, 1) (u = atanh a, clipped `eps` inside the bounds)."""
     u = torch.atanh(action.clamp(-1 + eps, 1 - eps))
-    return _tanh_gaussian_log_prob_of_u(u, mean, log_std)
+    return _tanh_gaussian_log_prob_of_u(u, mean, log_std, correction)
 
 
 LOG_STD_BOUNDS = (math.log(1e-6), 2.0)
@@ -77,6 +101,7 @@ class EquivariantGaussianPolicy(nn.Module):
     :param activation: the trunk's pointwise activation (METRA's policy: tanh).
     :param init, out_init: the trunk's and the heads' initialisation (`gisd.nn.commutant.INITS`).
     :param log_std: one of `LOG_STDS`.
+    :param head_scale: both heads start at this multiple of their init (METRA's: 0.1).
     :param members: E independent policies in one (`gisd.nn.members`).
     """
 
@@ -89,6 +114,7 @@ class EquivariantGaussianPolicy(nn.Module):
         init: str = "xavier_uniform",
         out_init: str = "xavier_normal",
         log_std: str = "clamp",
+        head_scale: float = 1.0,
         members: int = 1,
     ):
         super().__init__()
@@ -110,6 +136,8 @@ class EquivariantGaussianPolicy(nn.Module):
         self.log_std_head = EquivariantLinear(
             last, action_rep.abs(), full_precision=True, init=out_init, members=members
         )
+        for head in (self.mean_head, self.log_std_head):
+            scale_parameters(head, head_scale)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = self.trunk(x)

@@ -79,6 +79,10 @@ class SacSettings:
     alpha_init: float = 0.01
     target_entropy_scale: float = 0.5
     """Target entropy = -scale · (action dimension) (METRA: half of it)."""
+    tanh_correction: str = "metra"
+    """The tanh term of log π(a) (`gisd.nn.policy.TANH_CORRECTIONS`): `metra`, log(clip(1 − tanh(u)², 0, 1) +
+    1e-6) per dimension as METRA's code computes it, which caps at ~13.8 nats where the action saturates; or
+    `exact`, 2 (log 2 − u − softplus(−2u))."""
 
     def sac_arguments(self, action_dim: int) -> dict:
         """The SAC learner's keyword arguments (`gisd.agents.sac.SoftActorCritic`) for actions of `action_dim`."""
@@ -88,6 +92,7 @@ class SacSettings:
             tau=self.tau,
             alpha_init=self.alpha_init,
             target_entropy=-self.target_entropy_scale * action_dim,
+            tanh_correction=self.tanh_correction,
         )
 
     def validate_sac(self) -> None:
@@ -101,6 +106,10 @@ class SacSettings:
         for name in ("lr", "tau", "alpha_init"):
             if not getattr(self, name) > 0:
                 raise UserError(f"{name} must be > 0, got {getattr(self, name)}")
+        from gisd.nn.policy import TANH_CORRECTIONS
+
+        if self.tanh_correction not in TANH_CORRECTIONS:
+            raise UserError(f"unknown tanh_correction {self.tanh_correction!r}; valid: {', '.join(TANH_CORRECTIONS)}")
         if self.tau > 1:
             raise UserError(f"tau must be <= 1 (a Polyak rate), got {self.tau}")
         if not 0 <= self.discount < 1:
@@ -111,6 +120,9 @@ class SacSettings:
 class RunConfig(SacSettings, RunSettings):
     """A run's config and its config.json: lists in the file, tuples in the dataclass."""
 
+    before_fields: ClassVar[dict] = {"tanh_correction": "exact"}
+    """The value a field had before it existed, for a config.json saved before then: such a run continues as
+    it was made (METRA's tanh correction became the default with the field)."""
     config_name: ClassVar[str] = "config"
     """What the file is called in messages."""
     folder_name: ClassVar[str] = "run folder"
@@ -129,6 +141,7 @@ class RunConfig(SacSettings, RunSettings):
         if unknown:
             raise UserError(f"unknown {cls.config_name} field(s) {unknown}")
         widths = {f.name for f in fields if isinstance(f.default, tuple)}
+        d = {**cls.before_fields, **d}
         return cls(**{k: tuple(v) if k in widths else v for k, v in d.items()})
 
     @classmethod

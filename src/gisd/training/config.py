@@ -9,6 +9,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 from gisd.errors import UserError
 from gisd.runs.config import RunConfig, RunSettings, SacSettings, check_positive, check_widths
@@ -81,6 +82,9 @@ class NetworkSettings:
     """The policy's log σ: `clamp` to σ ∈ [1e-6, e²] (METRA's) or `squash` smoothly into [−5, 2] by a tanh."""
     terminal_last_step: bool = True
     """Store the last step of every path as terminal (METRA's): its target is r, without the bootstrap."""
+    policy_head_scale: float = 0.1
+    """The policy's mean and log-std heads start at this multiple of their init (METRA's `xavier_normal_ex`:
+    xavier-normal times 0.1; GISD's equivariant heads alike), so an untrained policy acts near zero."""
 
 
 @dataclass
@@ -129,6 +133,8 @@ class Config(EvaluationSettings, ExecutionSettings, NetworkSettings, MethodSetti
     """Everything that defines a skill-discovery run, in the sections of `SECTIONS`. Saved as `config.json`
     in the run folder. The defaults are METRA's (official code, state-based Ant)."""
 
+    before_fields: ClassVar[dict] = {**RunConfig.before_fields, "policy_head_scale": 1.0}
+
     def validate(self) -> None:
         """UserError naming the first field that is out of its range."""
         from gisd.agents.methods import method_of
@@ -161,11 +167,13 @@ class Config(EvaluationSettings, ExecutionSettings, NetworkSettings, MethodSetti
         check_widths(self, "partial_free_hidden")
         if self.threads < 0:
             raise UserError(f"threads must be >= 0 (0: all usable cores), got {self.threads}")
-        for name in ("dual_lam_init", "dual_slack", "partial_gate_tolerance"):
+        for name in ("dual_lam_init", "dual_slack", "partial_gate_tolerance", "policy_head_scale"):
             if not math.isfinite(getattr(self, name)):
                 raise UserError(f"{name} must be a finite number, got {getattr(self, name)}")
         if not self.dual_lam_init > 0:
             raise UserError(f"dual_lam_init must be > 0, got {self.dual_lam_init}")
+        if not self.policy_head_scale > 0:
+            raise UserError(f"policy_head_scale must be > 0, got {self.policy_head_scale}")
         if self.dual_slack < 0:
             raise UserError(f"dual_slack must be >= 0, got {self.dual_slack}")
 
