@@ -369,7 +369,10 @@ def test_report_tests_gisd_against_metra_and_reads_the_skill_set_asymmetry(tmp_p
     }
     final = measures["final coverage (cells)"]
     assert final[2] == "21" and final[3] == "3 vs 3"
-    assert float(final[4]) == pytest.approx(0.1) and float(final[5]) == pytest.approx(0.1)  # 2 / C(6, 3)
+    # every GISD seed above every METRA seed: the exact test's floor, 2 / C(6, 3), and marked as such
+    assert final[4:7] == ["0.1 (the floor)", "exact (20 splits)", "0.1"]
+    assert final[7] == "0.4"  # Holm over the table's 4 tests, all at 0.1: 4 · 0.1 for the smallest
+    assert "Holm-adjusted p (over the 4 tests)" in md
     symmetry = table(md, "method | orbit error, z-indexed (scaled state) [95 % CI]")
     assert symmetry["arena metra"][1].startswith("1.2 [1.2, 1.2], step 100, 3/3 seeds")
     assert symmetry["arena metra"][2].startswith("0.21 [") and symmetry["arena gisd-equivariant"][2] == "0 [0, 0]"

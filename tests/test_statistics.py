@@ -3,8 +3,12 @@ a permutation test cannot tell a method from itself and separates clearly differ
 interval holds its estimate and narrows with seeds; IQM, AUC and steps-to-reach are the hand-computed
 numbers; a skill set closed under C4 has no set asymmetry whatever its indexing, a one-sided set a large one."""
 
+import itertools
+import math
+
 import numpy as np
 import pytest
+from scipy import stats
 
 from gisd.envs.arena import arena_symmetry
 from gisd.evaluation import statistics as st
@@ -35,9 +39,86 @@ def test_a_permutation_test_separates_clearly_different_methods():
 
 def test_four_seeds_against_four_cannot_reach_below_two_in_seventy():
     assert st.smallest_p_value(4, 4) == pytest.approx(2 / 70)
-    # fully separated 4 against 4: the exact test over all 70 partitions gives exactly that bound
+    # fully separated 4 against 4: the exact test over all 70 splits gives exactly that bound
     assert st.permutation_p_value([10, 11, 12, 13], [0, 1, 2, 3]) == pytest.approx(2 / 70)
     assert st.smallest_p_value(20, 20) == pytest.approx(2 / (st.RESAMPLES + 1))
+
+
+def brute_force_p_value(a, b) -> float:
+    """Twice the smaller tail of mean(A) − mean(B) over every split of the pooled values, written out."""
+    pooled, n = list(a) + list(b), len(a)
+    observed = np.mean(a) - np.mean(b)
+    diffs = []
+    for chosen in itertools.combinations(range(len(pooled)), n):
+        rest = [pooled[i] for i in range(len(pooled)) if i not in chosen]
+        diffs.append(np.mean([pooled[i] for i in chosen]) - np.mean(rest))
+    diffs = np.array(diffs)
+    below = np.count_nonzero(diffs <= observed + 1e-9)
+    above = np.count_nonzero(diffs >= observed - 1e-9)
+    return min(1.0, 2 * min(below, above) / len(diffs))
+
+
+SMALL_SAMPLES = [
+    ([3.1, 0.4, 2.2], [1.0, 5.3, 4.4, 2.9]),
+    ([0.0, 0.0, 2.0, 5.0, 1.0], [2.0, 2.0, 5.0, 3.0]),  # integers with ties, as dead ends
+    ([7.0, 9.5], [1.0, 2.0, 8.0, 3.5, 4.0, 0.5]),
+    ([1.0, 2.0, 3.0, 4.0], [1.5, 2.5, 3.5, 4.5]),
+    ([0.3, 0.6, 0.1], [0.7, 0.2, 0.5, 0.4]),  # ties that rounding splits: 0.3 + 0.6 + 0.1 gives 0.9999999999999999
+]
+
+
+@pytest.mark.parametrize("a, b", SMALL_SAMPLES)
+def test_the_exact_p_value_is_the_count_over_every_split(a, b):
+    test = st.permutation_test(a, b)
+    assert test.exact and test.splits == math.comb(len(a) + len(b), len(a))
+    assert test.p == pytest.approx(brute_force_p_value(a, b), rel=1e-12)
+    assert st.permutation_test(b, a).p == pytest.approx(test.p, rel=1e-12)  # two-sided: either order
+
+
+@pytest.mark.parametrize("n_a, n_b, integers", [(5, 7, False), (6, 6, True), (3, 9, False)])
+def test_the_exact_p_value_is_scipys_exact_permutation_test(n_a, n_b, integers):
+    rng = np.random.default_rng(n_a * n_b)
+    a, b = rng.normal(0.5, 1.0, n_a), rng.normal(0.0, 1.0, n_b)
+    if integers:
+        a, b = np.round(3 * a), np.round(3 * b)
+    ref = stats.permutation_test(
+        (a, b),
+        lambda x, y, axis=-1: np.mean(x, axis=axis) - np.mean(y, axis=axis),
+        permutation_type="independent",
+        vectorized=True,
+        n_resamples=np.inf,
+    )
+    assert st.permutation_p_value(a, b) == pytest.approx(ref.pvalue, rel=1e-12)
+
+
+def test_ten_seeds_against_ten_are_tested_exactly_down_to_two_in_184756():
+    assert math.comb(20, 10) == 184_756 <= st.EXACT_SPLITS
+    assert st.smallest_p_value(10, 10) == pytest.approx(2 / 184_756)
+    test = st.permutation_test(np.arange(10.0) + 100, np.arange(10.0))  # every A above every B
+    assert (test.exact, test.splits, test.kind) == (True, 184_756, "exact (184,756 splits)")
+    assert test.p == pytest.approx(2 / 184_756) and test.floor == pytest.approx(2 / 184_756) and test.at_floor
+    # A's smallest and B's largest swapped: only the fully separated split lies further out, on each side
+    moved = st.permutation_test([9.0, *range(101, 110)], [100.0, *range(9)])
+    assert moved.p == pytest.approx(4 / 184_756) and not moved.at_floor
+
+
+def test_unequal_samples_have_the_floor_of_their_splits():
+    test = st.permutation_test([10.0, 11.0, 12.0], [0.0, 1.0, 2.0, 3.0, 4.0])
+    assert test.p == pytest.approx(2 / 56) == st.smallest_p_value(3, 5) and test.at_floor
+
+
+def test_beyond_the_enumeration_limit_the_test_draws_and_its_floor_is_its_resolution():
+    assert math.comb(24, 12) > st.EXACT_SPLITS
+    test = st.permutation_test(np.arange(12.0) + 100, np.arange(12.0))
+    assert (test.exact, test.splits, test.kind) == (False, st.RESAMPLES, "Monte-Carlo (9,999 draws)")
+    assert test.p == pytest.approx(2 / (st.RESAMPLES + 1)) == test.floor and test.at_floor
+
+
+def test_holm_multiplies_the_kth_smallest_of_m_by_m_minus_k_plus_one_and_keeps_the_order():
+    # sorted: 0.005·4 = 0.02, 0.01·3 = 0.03, 0.03·2 = 0.06, 0.04·1 = 0.04 -> kept at 0.06
+    assert st.holm_adjusted([0.01, 0.04, 0.03, 0.005]) == pytest.approx([0.03, 0.06, 0.06, 0.02])
+    assert st.holm_adjusted([0.5, 0.9]) == pytest.approx([1.0, 1.0])  # capped at 1
+    assert st.holm_adjusted([0.048]) == pytest.approx([0.048])  # one test: nothing to correct
 
 
 def test_a_permutation_test_refuses_a_single_seed():

@@ -147,41 +147,50 @@ def comparison_pairs(algos: dict[str, str]) -> list[tuple[str, str]]:
     return pairs
 
 
+def p_cell(test: st.PermutationTest) -> str:
+    """The p-value to 2 digits, marked where it is the smallest its test can give."""
+    return num(test.p, 2) + (" (the floor)" if test.at_floor else "")
+
+
 def comparison_table(numbers: dict[str, list[SeedNumbers]], algos: dict[str, str]) -> list[str]:
-    rows = []
+    rows, tests = [], []
     for first, second in comparison_pairs(algos):
         for measure, value in COMPARED.items():
             a = [v for v in map(value, numbers[first]) if v is not None]
             b = [v for v in map(value, numbers[second]) if v is not None]
             if not a or not b:
                 continue
-            enough = len(a) > 1 and len(b) > 1
+            test = st.permutation_test(a, b) if len(a) > 1 and len(b) > 1 else None
+            tests.append(test)
+            cells = [p_cell(test), test.kind, num(test.floor, 2)] if test else ["– (needs ≥ 2 seeds each)", "–", "–"]
             rows.append(
-                [
-                    f"{first} vs {second}",
-                    measure,
-                    num(np.mean(a) - np.mean(b)),
-                    f"{len(a)} vs {len(b)}",
-                    num(st.permutation_p_value(a, b), 2) if enough else "– (needs ≥ 2 seeds each)",
-                    num(st.smallest_p_value(len(a), len(b)), 2) if enough else "–",
-                ]
+                [f"{first} vs {second}", measure, num(np.mean(a) - np.mean(b)), f"{len(a)} vs {len(b)}", *cells]
             )
     if not rows:
         return []
+    done = [t for t in tests if t is not None]
+    holm = iter(st.holm_adjusted([t.p for t in done]))
+    for row, test in zip(rows, tests, strict=True):
+        row.append(num(next(holm), 2) if test else "–")
     head = [
         "comparison (A vs B)",
         "measure",
         "difference of means (A − B)",
         "seeds",
         "p (permutation test)",
+        "test",
         "smallest attainable p",
+        f"Holm-adjusted p (over the {len(done)} tests)",
     ]
     return [
         "Each GISD method against METRA, and the GISD methods against each other: two-sided permutation test of "
-        "the difference of means over independent seeds (scipy.stats.permutation_test; exact over every partition "
-        f"of the pooled seeds when they number at most {st.RESAMPLES:,}). With n and m seeds no p-value can fall "
-        "below 2 / C(n + m, n), the last column. Several comparisons are made, and no p-value is corrected for "
-        "that: read one below 0.05 among a dozen as a lead, not as a finding.",
+        "the difference of means over independent seeds, twice the smaller tail. It is exact, over every split "
+        f"of the pooled seeds, when the splits number at most {st.EXACT_SPLITS:,}, and Monte-Carlo over "
+        f"{st.RESAMPLES:,} random splits (scipy.stats.permutation_test) beyond. The smallest attainable p is "
+        "2 / C(n + m, n) for an exact test with n and m seeds and the resolution 2 / (draws + 1) for a "
+        "Monte-Carlo one; a p marked (the floor) is that smallest value. The last column corrects for the "
+        "table's tests together (Holm's step-down method, family-wise error rate): read an uncorrected p below "
+        "0.05 whose adjusted p is not as a lead, not as a finding.",
         "",
     ] + md_table(head, rows)
 
