@@ -35,10 +35,31 @@ def test_draws_are_reproducible_and_independent():
     assert one["random"]["std"] == one["straight-line"]["frac_std"] == 0.0
 
 
-def test_the_straight_line_reference_needs_a_2d_action_space():
-    refs = reference_coverage("ant", skills=2, draws=1)
-    assert set(refs) == {"random"}
-    assert refs["random"]["mean"] >= 1 and refs["random"]["free_frac_mean"] is None
+def test_the_straight_line_reference_needs_a_2d_action_space_and_a_robot_gets_constant_actions():
+    refs = reference_coverage("ant", skills=4, draws=1)
+    assert set(refs) == {"random", "constant-action"}
+    for r in refs.values():
+        assert r["mean"] >= 1 and r["free_frac_mean"] is None and r["skills"] == 4
+
+
+def test_constant_action_skills_hold_one_action_drawn_in_the_box(monkeypatch):
+    """Each skill's action is one uniform draw in [low, high], the same at every step of its episode."""
+    import gisd.evaluation.baselines as baselines
+
+    seen = []
+    real = baselines.rollout
+
+    def recording(env, policy, n, seed):
+        seen.append(np.stack([policy(np.zeros((n, 2)), t) for t in range(3)]))
+        return real(env, policy, n, seed)
+
+    monkeypatch.setattr(baselines, "rollout", recording)
+    reference_coverage("ant", skills=64, draws=1)
+    random, constant = seen
+    assert constant.shape == (3, 64, 8) and np.array_equal(constant[0], constant[2])
+    assert not np.array_equal(random[0], random[2])  # random actions are drawn afresh
+    assert constant.min() >= -1 and constant.max() <= 1
+    assert abs(constant[0].mean()) < 0.1 and constant[0].std() == pytest.approx(1 / np.sqrt(3), rel=0.1)
 
 
 def test_scripted_skills_are_followed_to_their_last_waypoint():

@@ -1,12 +1,16 @@
 """Reference coverages, drawn as lines beside the trained skills: what skills that learnt nothing reach.
 
     refs = reference_coverage("maze")     # {"random": {"mean", "std", "frac_mean", …}, "straight-line": {…}}
+    refs = reference_coverage("ant")      # {"random": {…}, "constant-action": {…}}
     best = scripted_coverage("maze")      # the maze's own skill set that drives every corridor
 
 * random: uniformly random actions, drawn afresh at every step;
 * straight-line: open-loop skills whose action is z at every step, z uniform on the unit circle of the
   action plane and fixed per episode, the trivial skills of a point mass; defined only where the action
   space is 2-D (not the Ant's 8 joint torques), whatever the dimension of the skill space;
+* constant-action: their counterpart where the action space is not 2-D (a robot's joints): open-loop skills
+  that each hold one action, drawn uniformly in the action box, for the whole episode; what a skill policy
+  that ignores the state reaches by pushing one way (the Ant mostly settles into a pose where it stands);
 * scripted: the skill set an environment declares as `scripted_waypoints` (the maze's), followed in
   closed loop, the coverage that directed, branching skills can reach.
 
@@ -108,9 +112,10 @@ def _draw_seeds(seed: int, draws: int) -> list[tuple[int, np.random.Generator]]:
 
 
 def reference_coverage(env: str, skills: int = 48, draws: int = 10, seed: int = 0) -> dict[str, dict]:
-    """The coverage of `skills` random-action episodes and of `skills` straight-line skills, over `draws` draws.
+    """The coverage of `skills` random-action episodes and of `skills` open-loop trivial skills, over `draws` draws.
 
-    Returns {"random": …, "straight-line": …} (only "random" where the action space is not 2-D), each with
+    Returns {"random": …, "straight-line": …} where the action space is 2-D, {"random": …, "constant-action": …}
+    elsewhere, each with
     `mean`, `std` (cells), `frac_mean`, `frac_std` (of the coverage region), `free_frac_mean`, `free_frac_std`
     (of the `free_cells`), `dead_ends_mean`, `dead_ends_std`, `dead_ends_total`, `skills` and `draws`; a measure
     the environment does not define is None. Raises UserError for an environment without a skill space or (x, y).
@@ -119,15 +124,16 @@ def reference_coverage(env: str, skills: int = 48, draws: int = 10, seed: int = 
         raise UserError(f"skills and draws must be >= 1, got skills={skills}, draws={draws}")
     d = _declared(env)
     low, high = d["action_bounds"]
-    measures: dict[str, list[dict]] = {"random": []}
-    if d["action_shape"] == (2,):
-        measures["straight-line"] = []
+    trivial = "straight-line" if d["action_shape"] == (2,) else "constant-action"
+    measures: dict[str, list[dict]] = {"random": [], trivial: []}
     for reset_seed, rng in _draw_seeds(seed, draws):
         measures["random"].append(_measure(rollout(env, random_actions(low, high, rng), skills, reset_seed), d))
-        if "straight-line" in measures:
+        if trivial == "straight-line":
             z = rng.standard_normal((skills, 2))
             z /= np.linalg.norm(z, axis=1, keepdims=True)
-            measures["straight-line"].append(_measure(rollout(env, straight_lines(z), skills, reset_seed), d))
+        else:
+            z = rng.uniform(low, high, size=(skills, *low.shape))
+        measures[trivial].append(_measure(rollout(env, straight_lines(z), skills, reset_seed), d))
     return {name: _summary(m, d, skills) for name, m in measures.items()}
 
 
@@ -137,7 +143,7 @@ def random_actions(low: np.ndarray, high: np.ndarray, rng: np.random.Generator) 
 
 
 def straight_lines(z: np.ndarray) -> Policy:
-    """The action z (N, A) at every step, whatever the position."""
+    """The action z (N, A) at every step, whatever the position (a straight line for a point mass)."""
     return lambda xy, t: z
 
 

@@ -16,7 +16,11 @@ REFERENCES_FILE = "references.json"
 """The reference coverages, cached in REPORT_DIR by environment so that a second report does not recompute them."""
 REFERENCE_DRAWS = 10
 """Independent draws of each reference's skills (their mean and spread are reported)."""
-REFERENCE_NAMES = {"random": "random policy", "straight-line": "straight-line skills"}
+REFERENCE_NAMES = {
+    "random": "random policy",
+    "straight-line": "straight-line skills",
+    "constant-action": "constant-action skills",
+}
 LEVEL_MULTIPLES = (1.0, 1.5, 2.0)
 """Default coverage levels of 'env steps to reach': these multiples of the straight-line skills' coverage."""
 
