@@ -52,6 +52,9 @@ COMMAND = [
     "--set",
     "threads=1",
     "eval_every=1",
+    # the run was made before METRA's head scale and tanh correction became the defaults: it keeps its own
+    "policy_head_scale=1",
+    "tanh_correction=exact",
     "--no-progress",
 ]
 TIMING_COLUMNS = ("sps", "wall_time")
