@@ -31,14 +31,14 @@ from gisd.nn.members import unstack_members
 
 
 def sample_tanh_normal(mean: torch.Tensor, log_std: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """a = tanh(u), u ~ N(μ, σ²) by reparameterisation, and log π(a) = Σ_i [log N(u_i; μ_i, σ_i²) − log(1 − tanh(u_i)²)]
-    (the change of variables of tanh)."""
+    """a = tanh(u), u ~ N(μ, σ²) by reparameterisation, and log π(a) = Σ_i [log N(u_i; μ_i, σ_i²) − log(1 − a_i²)]
+    (the change of variables of tanh) as METRA's garage computes it: 1 − a² clipped to [0, 1], plus 1e-6."""
     std = log_std.exp()
     u = mean + std * torch.randn_like(mean)
     log_normal = -0.5 * ((u - mean) / std) ** 2 - log_std - 0.5 * math.log(2 * math.pi)
-    # 1 − tanh(u)² = 4 / (eᵘ + e⁻ᵘ)², written in u: in float32, 1 − a² keeps no digits once |u| > 4
-    log_jacobian = 2.0 * (math.log(2.0) - u - torch.nn.functional.softplus(-2.0 * u))
-    return torch.tanh(u), (log_normal - log_jacobian).sum(-1)
+    a = torch.tanh(u)
+    log_jacobian = torch.log(torch.clip(1.0 - a.pow(2), 0.0, 1.0) + 1e-6)
+    return a, (log_normal - log_jacobian).sum(-1)
 
 
 def two_critics(twin) -> list:

@@ -1,0 +1,116 @@
+"""The physical limit of the Ant loop on this machine: counted FLOPs of one gradient step, the matmul rates
+at the update's shapes, and hence the most env steps/s each method could reach at METRA's update ratio.
+
+For METRA, Equivariant SAC (GISD, `ant-gisd-paper --policy equivariant`) and PE-SAC (GISD as the paper runs it,
+`ant-gisd-paper`) at
+2×1024, 2×512 and 2×256:
+  * FLOPs of one gradient step (φ, λ, twin Q, policy, α, targets) and of acting for one env step, counted by
+    torch's FlopCounterMode on a batch of 256, not estimated;
+  * the matmul rate, fp32 and bf16, at the hidden layers' shape (256×W)·(W×W) and at 2048²;
+  * the ceiling: updates and acting at the matmul rate of the hidden layers' shape, 50 updates per 1,600 env
+    steps, give env steps/s ≤ rate / (FLOPs(update) · 50/1600 + FLOPs(act)), in fp32 and in bf16; physics,
+    evaluation and checkpoints only lower it;
+  * the measured update: seconds per step and its FLOP rate as a fraction of the matmul rate of its shape.
+
+    python benchmarks/bench_limits.py [--threads 2] [--widths 1024 512 256] [--seconds 1]
+
+Rates and times are this machine's at the moment of the run (other load lowers them); FLOPs are exact.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from gisd.agents.methods import build_agent
+from gisd.envs.ant import ant_symmetry
+from gisd.training.config import preset
+
+METHODS = {
+    "METRA": ("ant-metra", {}),
+    "Equivariant SAC": ("ant-gisd-paper", {"policy": "equivariant"}),
+    "PE-SAC": ("ant-gisd-paper", {}),
+}
+UPDATES_PER_ENV_STEP = 50 / 1600
+BATCH = 256
+
+
+def agent_at(name: str, over: dict, width: int):
+    cfg = preset(name).override(hidden=(width, width), device="cpu", **over)
+    torch.manual_seed(0)
+    return build_agent(cfg, (29,), 8, ant_symmetry(), torch.device("cpu"))
+
+
+def batch_for(agent, rng: np.random.Generator) -> dict[str, torch.Tensor]:
+    z = rng.standard_normal((BATCH, agent.skill_dim))
+    arrays = {
+        "obs": rng.standard_normal((BATCH, 29)),
+        "next_obs": rng.standard_normal((BATCH, 29)),
+        "action": rng.uniform(-1, 1, (BATCH, 8)),
+        "skill": z / np.linalg.norm(z, axis=1, keepdims=True),
+    }
+    return {k: torch.as_tensor(v, dtype=torch.float32) for k, v in arrays.items()}
+
+
+def counted(fn) -> int:
+    with FlopCounterMode(display=False) as counter:
+        fn()
+    return counter.get_total_flops()
+
+
+def seconds_per_call(fn, seconds: float) -> float:
+    fn()
+    reps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        fn()
+        reps += 1
+    return (time.perf_counter() - t0) / reps
+
+
+def matmul_rate(dtype, m: int, k: int, n: int, seconds: float) -> float:
+    a, b = torch.randn(m, k, dtype=dtype), torch.randn(k, n, dtype=dtype)
+    return 2 * m * k * n / seconds_per_call(lambda: a @ b, seconds)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--widths", type=int, nargs="+", default=[1024, 512, 256])
+    p.add_argument("--seconds", type=float, default=1.0, help="timing window of each measure")
+    args = p.parse_args()
+    torch.set_num_threads(args.threads)
+    print(
+        f"torch {torch.__version__}, {args.threads} threads, cpu capability {torch.backends.cpu.get_cpu_capability()}"
+    )
+    big = {d: matmul_rate(d, 2048, 2048, 2048, args.seconds) for d in (torch.float32, torch.bfloat16)}
+    print(f"matmul at 2048²: fp32 {big[torch.float32] / 1e9:.1f} GFLOP/s, bf16 {big[torch.bfloat16] / 1e9:.1f} GFLOP/s")
+    print(
+        "\n| width | method | GFLOP / update | MFLOP / act | matmul at (256×W)·(W×W), GFLOP/s, fp32 / bf16 | ceiling, "
+        "env steps/s, fp32 / bf16 | measured fp32 update, ms | its GFLOP/s | / fp32 matmul rate |"
+    )
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    rng = np.random.default_rng(0)
+    for width in args.widths:
+        rate = matmul_rate(torch.float32, BATCH, width, width, args.seconds)
+        rate_bf16 = matmul_rate(torch.bfloat16, BATCH, width, width, args.seconds)
+        for label, (name, over) in METHODS.items():
+            agent = agent_at(name, over, width)
+            batch = batch_for(agent, rng)
+            obs, z = batch["obs"][:8].numpy(), batch["skill"][:8].numpy()
+            update = counted(lambda: agent.update(batch))
+            act = counted(lambda: agent.act(obs, z)) / len(obs)
+            flops_per_env_step = update * UPDATES_PER_ENV_STEP + act
+            t = seconds_per_call(lambda: agent.update(batch), args.seconds)
+            print(
+                f"| 2×{width} | {label} | {update / 1e9:.3f} | {act / 1e6:.2f} | {rate / 1e9:.1f} / {rate_bf16 / 1e9:.1f} | "
+                f"{rate / flops_per_env_step:,.0f} / {rate_bf16 / flops_per_env_step:,.0f} | "
+                f"{t * 1e3:.1f} | {update / t / 1e9:.1f} | {update / t / rate:.2f} |"
+            )
+
+
+if __name__ == "__main__":
+    main()
