@@ -52,9 +52,11 @@ COMMAND = [
     "--set",
     "threads=1",
     "eval_every=1",
-    # the run was made before METRA's head scale and tanh correction became the defaults: it keeps its own
+    # the run was made before METRA's head scale and tanh correction became the defaults, and while the arena
+    # presets used nn.Linear's init: it keeps its own
     "policy_head_scale=1",
     "tanh_correction=exact",
+    "init=torch",
     "--no-progress",
 ]
 TIMING_COLUMNS = ("sps", "wall_time")

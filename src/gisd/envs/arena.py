@@ -268,10 +268,10 @@ def check_point_state(
     return xy
 
 
-# The arena is the laptop-sized benchmark: small networks and a higher update ratio learn in minutes. Its
-# unnormalised positions (up to 20) and lr 1e-3 learn faster from nn.Linear's init than from METRA's xavier
-# init (20k steps, seed 0: METRA 292 cells against 184, GISD 398 against 199; GISD seed 1: 200 against 204;
-# a random policy covers ~184), so both methods start from it here.
+# The arena is the laptop-sized benchmark: small networks and a higher update ratio learn in minutes. With
+# METRA's policy heads at 0.1 of their xavier draw, METRA's init learns faster here than nn.Linear's, which
+# the arena used while the heads started at full scale (docs/results/arena-init/: 20k steps, seeds 0 and 1,
+# METRA 258 and 348 cells against 226 and 230, GISD 366 and 334 against 211 and 213; random actions ~184).
 ARENA_SPEC = register(
     EnvSpec(
         name="arena",
@@ -289,7 +289,6 @@ ARENA_SPEC = register(
             eval_every=5,
             checkpoint_every=10,
             partial_free_hidden=(64, 64),
-            init="torch",
         ),
         gisd=dict(policy="equivariant", irreps="rot1"),
         vector="gisd.envs.vector:ArenaVectorEnv",
