@@ -27,6 +27,7 @@ import os
 import gymnasium as gym
 import numpy as np
 
+from gisd.envs.named_symmetry import NamedGenerator, NamedRepresentations, named_representations, turn
 from gisd.envs.spec import EnvSpec, lazy_import, register
 from gisd.envs.symmetry import Symmetry
 from gisd.groups import CyclicGroup, Representation, signed_permutation_representation
@@ -83,49 +84,32 @@ def ant_reset(
     return qpos, qvel
 
 
-def _quarter_turn(model: mujoco.MjModel) -> tuple[tuple[list[int], list[int]], tuple[list[int], list[int]]]:
-    """(perm, signs) of the generator on the state qpos ⊕ qvel and on the actions.
+def quarter_turn() -> NamedGenerator:
+    """The generator in names: the plane turns by 90°, leg k moves onto leg k+1, ankle k with sign s_k s_{k+1}.
 
-    Joints and actuators are found by name, so the index layout (qpos, qvel and actuator order) is the model's.
+    The torso's free joint turns with the plane; each motor follows its joint.
     """
-    nq, nv = model.nq, model.nv
-    perm, signs = list(range(nq + nv)), [1] * (nq + nv)
-    act_perm, act_signs = list(range(model.nu)), [1] * model.nu
-    actuator_of = {int(model.actuator_trnid[a, 0]): a for a in range(model.nu)}
-
-    def move(src: int, dst: int, sign: int = 1) -> None:  # coordinate src goes to dst, times sign
-        perm[src], signs[src] = dst, sign
-
-    def turn_xy(ix: int, iy: int) -> None:  # (x, y) → (-y, x): e_x ↦ e_y, e_y ↦ -e_x
-        move(ix, iy)
-        move(iy, ix, -1)
-
-    turn_xy(0, 1)  # torso position
-    turn_xy(4, 5)  # quaternion vector part (conjugation turns it like a vector)
-    turn_xy(nq + 0, nq + 1)  # linear velocity
-    turn_xy(nq + 3, nq + 4)  # angular velocity (body frame)
+    joints = {}
     for k in range(4):
         nxt = (k + 1) % 4
-        for joint, sign in (("hip", 1), ("ankle", ANKLE_SIGNS[k] * ANKLE_SIGNS[nxt])):
-            src, dst = model.joint(f"{joint}_{k + 1}").id, model.joint(f"{joint}_{nxt + 1}").id
-            move(int(model.jnt_qposadr[src]), int(model.jnt_qposadr[dst]), sign)
-            move(nq + int(model.jnt_dofadr[src]), nq + int(model.jnt_dofadr[dst]), sign)
-            act_perm[actuator_of[src]], act_signs[actuator_of[src]] = actuator_of[dst], sign
-    return (perm, signs), (act_perm, act_signs)
+        joints[f"hip_{k + 1}"] = f"hip_{nxt + 1}"
+        joints[f"ankle_{k + 1}"] = ("-" if ANKLE_SIGNS[k] * ANKLE_SIGNS[nxt] < 0 else "") + f"ankle_{nxt + 1}"
+    return NamedGenerator(turn(90), joints=joints)
+
+
+def ant_representations(model: mujoco.MjModel | None = None) -> NamedRepresentations:
+    """C4 on the state qpos ⊕ qvel (29-d, also the observation) and on the 8 actions, read off the model by name."""
+    return named_representations(model or load_ant_model(), CyclicGroup(4), [quarter_turn()], name="ant")
 
 
 def ant_state_representation(model: mujoco.MjModel | None = None) -> Representation:
     """C4 on the state qpos ⊕ qvel (29-d), which is also the observation."""
-    model = model or load_ant_model()
-    state, _ = _quarter_turn(model)
-    return signed_permutation_representation(CyclicGroup(4), [state], name="ant_state")
+    return ant_representations(model).state
 
 
 def ant_action_representation(model: mujoco.MjModel | None = None) -> Representation:
     """C4 on the 8 actions, in the actuator order of ant.xml (hip_4, ankle_4, hip_1, ankle_1, …)."""
-    model = model or load_ant_model()
-    _, action = _quarter_turn(model)
-    return signed_permutation_representation(CyclicGroup(4), [action], name="ant_action")
+    return ant_representations(model).action
 
 
 def xy_representation() -> Representation:
@@ -135,11 +119,11 @@ def xy_representation() -> Representation:
 
 def ant_symmetry(model: mujoco.MjModel | None = None) -> Symmetry:
     """The C4 symmetry of the Ant: state and observation share one representation."""
-    model = model or load_ant_model()
-    state_rep = ant_state_representation(model)
+    reps = ant_representations(model)
+    state_rep = reps.state
     return Symmetry(
         CyclicGroup(4),
-        action_rep=ant_action_representation(model),
+        action_rep=reps.action,
         state_rep=state_rep,
         obs_rep=state_rep,
         skill_irreps="rot1",

@@ -1,6 +1,7 @@
 """The Quadruped's symmetry s: the sagittal mirror y → -y followed by relabelling left ↔ right legs.
 
-It is derived from the model (`sagittal_mirror`) rather than written down, and checked there:
+It is derived from the model (`sagittal_generator`, in joint and actuator names) rather than written down, and
+checked there:
 
 * free joint: (x, y, z) → (x, -y, z); the quaternion (w, x, y, z) → (w, -x, y, -z) (conjugation by
   the mirror, whose rotation axis is a pseudo-vector: n → -M n); linear velocity (world frame)
@@ -20,6 +21,7 @@ import re
 
 import numpy as np
 
+from gisd.envs.named_symmetry import FREE, HINGE, NamedGenerator, mirror, part_matrices
 from gisd.envs.spec import lazy_import
 from gisd.groups import DihedralGroup, GroupElement, Representation, signed_permutation_representation
 
@@ -35,61 +37,59 @@ def _partner(name: str) -> str:
     return re.sub("left|right", lambda m: "right" if m.group() == "left" else "left", name)
 
 
-def sagittal_mirror(model: mujoco.MjModel) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """(perm, signs) of the mirror s on qpos, qvel and the actuators (ctrl and act), read off the model.
+def sagittal_generator(model: mujoco.MjModel) -> NamedGenerator:
+    """s in names, read off the model: every left/right joint and actuator onto its partner, with its sign.
 
-    ``new[perm[j]] = signs[j] * old[j]``. Raises ValueError when the model is not mirror-symmetric
-    (a joint's partner does not sit at the mirrored anchor about the mirrored axis, an actuator's
-    length is not ± its partner's, or a negated actuator has an asymmetric control range).
+    Raises ValueError when the model is not mirror-symmetric (a joint's partner does not sit at the mirrored
+    anchor about the mirrored axis, an actuator's length is not ± its partner's, or a negated actuator has an
+    asymmetric control range).
     """
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    qpos = (np.arange(model.nq), np.ones(model.nq))
-    qvel = (np.arange(model.nv), np.ones(model.nv))
+    joints = {}
     for j in range(model.njnt):
-        qa, va = model.jnt_qposadr[j], model.jnt_dofadr[j]
-        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
-            qpos[1][qa : qa + 7] = [1, -1, 1, 1, -1, 1, -1]
-            qvel[1][va : va + 6] = [1, -1, 1, -1, 1, -1]
+        if model.jnt_type[j] == FREE:  # moves with the plane
             continue
-        if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+        if model.jnt_type[j] != HINGE:
             raise ValueError(f"joint {model.joint(j).name!r}: only free and hinge joints are supported")
         k = model.joint(_partner(model.joint(j).name)).id
         # A rotation axis is a pseudo-vector: the mirror maps a rotation about a to one about -M a.
         sign = float(np.dot(-MIRROR_XY @ data.xaxis[j], data.xaxis[k]))
         if abs(abs(sign) - 1) > 1e-9 or not np.allclose(MIRROR_XY @ data.xanchor[j], data.xanchor[k], atol=1e-9):
             raise ValueError(f"joint {model.joint(j).name!r} has no mirror image in {model.joint(k).name!r}")
-        qpos[0][qa], qpos[1][qa] = model.jnt_qposadr[k], np.sign(sign)
-        qvel[0][va], qvel[1][va] = model.jnt_dofadr[k], np.sign(sign)
+        joints[model.joint(j).name] = ("-" if sign < 0 else "") + model.joint(k).name
 
     # An actuator's length at the mirrored configuration is ± its partner's length: that sign is its own.
     q = model.qpos0 + np.random.default_rng(0).uniform(-0.3, 0.3, model.nq)
     lengths = []
-    for config in (q, _apply(qpos, q)):
+    for config in (q, part_matrices(model, NamedGenerator(mirror(0), joints=joints)).qpos @ q):
         data.qpos[:] = config
         mujoco.mj_forward(model, data)
         lengths.append(data.actuator_length.copy())
-    ctrl = (np.zeros(model.nu, dtype=np.int64), np.ones(model.nu))
+    actuators = {}
     for a in range(model.nu):
         b = model.actuator(_partner(model.actuator(a).name)).id
         sign = lengths[1][b] / lengths[0][a]
         lo, hi = model.actuator_ctrlrange[a]
         if abs(abs(sign) - 1) > 1e-9 or (sign < 0 and abs(lo + hi) > 1e-12):
             raise ValueError(f"actuator {model.actuator(a).name!r} has no mirror image in {model.actuator(b).name!r}")
-        ctrl[0][a], ctrl[1][a] = b, np.sign(sign)
-    act = (np.arange(model.na), np.ones(model.na))
-    for a in range(model.nu):
-        if model.actuator_actnum[a]:
-            act[0][model.actuator_actadr[a]] = model.actuator_actadr[ctrl[0][a]]
-            act[1][model.actuator_actadr[a]] = ctrl[1][a]
-    return {"qpos": qpos, "qvel": qvel, "ctrl": ctrl, "act": act}
+        actuators[model.actuator(a).name] = ("-" if sign < 0 else "") + model.actuator(b).name
+    return NamedGenerator(mirror(0), joints=joints, actuators=actuators)
 
 
-def _apply(perm_signs: tuple[np.ndarray, np.ndarray], x: np.ndarray) -> np.ndarray:
-    perm, signs = perm_signs
-    out = np.empty_like(x)
-    out[perm] = signs * x
-    return out
+def sagittal_mirror(model: mujoco.MjModel) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """(perm, signs) of the mirror s on qpos, qvel and the actuators (ctrl and act), from `sagittal_generator`.
+
+    ``new[perm[j]] = signs[j] * old[j]``.
+    """
+    parts = part_matrices(model, sagittal_generator(model))
+    return {name: _signed(getattr(parts, name)) for name in ("qpos", "qvel", "ctrl", "act")}
+
+
+def _signed(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(perm, signs) of a signed-permutation matrix: column j holds signs[j] in row perm[j]."""
+    perm = np.abs(matrix).argmax(axis=0)
+    return perm, matrix[perm, np.arange(matrix.shape[1])]
 
 
 def _concat(*parts: tuple[np.ndarray, np.ndarray]) -> tuple[list[int], list[float]]:
