@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-COMMANDS: list[str] = ["train", "eval", "report", "downstream", "sweep", "check_symmetry", "baseline"]
+COMMANDS: list[str] = ["train", "eval", "report", "downstream", "sweep", "check_symmetry", "find_symmetry", "baseline"]
 
 
 def register_all(subparsers) -> None:

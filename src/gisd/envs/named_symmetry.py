@@ -217,3 +217,53 @@ def named_representations(
 def _label(model, kind: str, i: int) -> str:
     name = (model.joint if kind == "joint" else model.actuator)(i).name
     return repr(name) if name else f"#{i}"
+
+
+def generator_from_matrices(model, plane: np.ndarray, qpos: np.ndarray, ctrl: np.ndarray) -> NamedGenerator:
+    """The generator in names that has these matrices on qpos and ctrl: what `part_matrices` inverts."""
+    by_adr = {int(model.jnt_qposadr[j]): j for j in range(model.njnt) if model.jnt_type[j] in (HINGE, SLIDE)}
+    joints = {}
+    for adr, j in by_adr.items():
+        row = int(np.abs(qpos[:, adr]).argmax())
+        sign = int(np.sign(qpos[row, adr]))
+        if row != adr or sign < 0:
+            joints[_key(model, "joint", j)] = ("-" if sign < 0 else "") + _key(model, "joint", by_adr[row])
+    followed = actuator_matrices(
+        model, NamedGenerator(plane, joints), joint_matrices(model, NamedGenerator(plane, joints))[2]
+    )[0]
+    actuators = {}
+    for a in range(model.nu):
+        if not np.array_equal(followed[:, a], ctrl[:, a]):
+            b = int(np.abs(ctrl[:, a]).argmax())
+            actuators[_key(model, "actuator", a)] = ("-" if ctrl[b, a] < 0 else "") + _key(model, "actuator", b)
+    return NamedGenerator(plane, joints, actuators)
+
+
+def state_groups(model) -> dict[str, list[int]]:
+    """Named parts of qpos ⊕ qvel ⊕ act, one per joint (a free joint's four) and activation, for the checker."""
+    nq, nv = model.nq, model.nv
+    out: dict[str, list[int]] = {}
+    for j in range(model.njnt):
+        name, qa, va = _key(model, "joint", j), int(model.jnt_qposadr[j]), int(model.jnt_dofadr[j])
+        if model.jnt_type[j] == FREE:
+            out[f"{name} position"] = [qa, qa + 1, qa + 2]
+            out[f"{name} quaternion"] = [qa + 3, qa + 4, qa + 5, qa + 6]
+            out[f"{name} linear velocity"] = [nq + va, nq + va + 1, nq + va + 2]
+            out[f"{name} angular velocity"] = [nq + va + 3, nq + va + 4, nq + va + 5]
+        else:
+            width = 4 if model.jnt_type[j] == BALL else 1
+            out[name] = list(range(qa, qa + width))
+            out[f"{name} velocity"] = list(range(nq + va, nq + va + (3 if width == 4 else 1)))
+    for a in range(model.nu):
+        if model.actuator_actnum[a]:
+            adr = int(model.actuator_actadr[a])
+            out[f"{_key(model, 'actuator', a)} activation"] = list(
+                range(nq + nv + adr, nq + nv + adr + int(model.actuator_actnum[a]))
+            )
+    return out
+
+
+def _key(model, kind: str, i: int) -> str:
+    """A joint's or actuator's name as `NamedGenerator` takes it: its own, or "#i" where it has none."""
+    name = (model.joint if kind == "joint" else model.actuator)(int(i)).name
+    return name if name else f"#{int(i)}"

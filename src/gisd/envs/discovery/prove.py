@@ -1,0 +1,99 @@
+"""Each candidate proved or refuted by simulation: its cyclic subgroup declared as a `Symmetry` and run through the
+project's checker (one-step dynamics, observations, rewards, resets)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gisd.envs.checker import check_symmetry
+from gisd.envs.discovery.observe import ObservationMap, fit_observation_map, pairs_of_observations
+from gisd.envs.discovery.propose import Candidate
+from gisd.envs.named_symmetry import state_groups
+from gisd.envs.symmetry import Symmetry
+from gisd.envs.symmetry_report import SymmetryReport
+from gisd.groups import CyclicGroup, DihedralGroup, Representation
+
+MAX_ELEMENT_ORDER = 48
+
+
+@dataclass
+class Verdict:
+    """What simulation says of one candidate."""
+
+    candidate: Candidate
+    obs: ObservationMap | None = None
+    report: SymmetryReport | None = None
+    reason: str | None = None  # why it could not be checked at all
+
+    @property
+    def proved(self) -> bool:
+        return self.reason is None and self.report is not None and self.report.ok
+
+    def worst(self) -> dict | None:
+        """The largest error relative to its tolerance: its size, which check and which part of the state."""
+        if self.report is None:
+            return None
+        bad = self.report.failures
+        if not bad:
+            return None
+        e = max(bad, key=lambda e: e.max / max(e.tol, 1e-300))
+        return {"error": e.max, "tol": e.tol, "check": e.check, "where": e.group, "element": e.element}
+
+
+def order_of(matrices: list[np.ndarray]) -> int | None:
+    """The least m with M^m = I for every M, or None beyond MAX_ELEMENT_ORDER."""
+    powers = [np.eye(len(m)) for m in matrices]
+    for k in range(1, MAX_ELEMENT_ORDER + 1):
+        powers = [p @ m for p, m in zip(powers, matrices)]
+        if all(np.abs(p - np.eye(len(p))).max() < 1e-9 for p in powers):
+            return k
+    return None
+
+
+def sample_transitions(env, n: int, seed: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """States from random-action rollouts (a fresh start every 20 steps) and one random action for each."""
+    rng = np.random.default_rng(seed)
+    env.action_space.seed(seed)
+    states, actions = [], []
+    env.reset(seed=seed)
+    for i in range(n):
+        if i % 20 == 19:
+            env.reset()
+        for _ in range(int(rng.integers(1, 6))):
+            env.step(env.action_space.sample())
+        states.append(env.get_state())
+        actions.append(np.asarray(env.action_space.sample(), dtype=np.float64))
+    return states, actions
+
+
+def prove(env, candidate: Candidate, transitions, *, samples: int, seed: int, tol: float, resets: int) -> Verdict:
+    """Fit the observation map of `candidate`, then check its cyclic subgroup with `check_symmetry`."""
+    parts = candidate.parts
+    obs = fit_observation_map(*pairs_of_observations(env, *transitions, parts.state, parts.ctrl), tol)
+    verdict = Verdict(candidate, obs)
+    order = order_of([parts.state, parts.ctrl, obs.matrix])
+    if order is None:
+        verdict.reason = f"the observation map has no order up to {MAX_ELEMENT_ORDER}"
+        return verdict
+    mirror = np.linalg.det(candidate.generator.plane) < 0
+    group = DihedralGroup(1) if order == 2 and mirror else CyclicGroup(order)
+    try:
+        symmetry = Symmetry(
+            group,
+            action_rep=Representation.from_generators(group, [parts.ctrl], name="action"),
+            state_rep=Representation.from_generators(group, [parts.state], name="state"),
+            obs_rep=Representation.from_generators(group, [obs.matrix], name="observation"),
+            skill_irreps="trivial",
+            state_groups=state_groups(env.model),
+        )
+    except ValueError as exc:
+        verdict.reason = f"no representation of {group.name}: {exc}"
+        return verdict
+    env.symmetry = symmetry
+    try:
+        verdict.report = check_symmetry(env, samples=samples, seed=seed, tol=tol, reset_samples=resets)
+    finally:
+        env.symmetry = None
+    return verdict
