@@ -36,6 +36,7 @@ mujoco = lazy_import("mujoco")
 MAX_ORDER = 8  # turns by 2π/k and mirrors at π/k for k up to this
 EXACT = 1e-6  # a relative difference below this is a match
 NEAR = 0.1  # a body's image may lie this fraction of the robot's size from its partner and still be a candidate
+LOOSE = 0.5  # how far the nearest candidates may be, sought when nothing beyond the identity holds
 PLANE, SPHERE, CAPSULE, CYLINDER = 0, 2, 3, 5  # mjtGeom; a horizontal plane is an infinite floor, left out
 
 
@@ -69,30 +70,36 @@ class Candidate:
         return bool(eye)
 
 
-def propose(model) -> tuple[list[Candidate], int]:
-    """The candidates (one per distinct action on the state), and how many isometries were tried."""
+def propose(model, near: float = NEAR) -> tuple[list[Candidate], int]:
+    """The candidates (one per distinct action on the state), and how many isometries were tried.
+
+    :param near: how far, as a fraction of the robot's size, a body's image may lie from its partner.
+    """
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    geometry = _Geometry(model, data)
+    geometry = _Geometry(model, data, near)
     found: list[Candidate] = []
     tried = isometries()
     for label, plane in tried:
         c = geometry.candidate(label, plane)
         if c is None:
             continue
-        same = next((f for f in found if all(np.array_equal(a, b) for a, b in zip(f.parts, c.parts))), None)
-        if same is None:
+        i = next((i for i, f in enumerate(found) if all(np.array_equal(a, b) for a, b in zip(f.parts, c.parts))), None)
+        if i is None:
             found.append(c)
+        elif c.misfit < found[i].misfit:  # the isometry that fits best names the candidate
+            c.also = [found[i].label, *found[i].also]
+            found[i] = c
         else:
-            same.also.append(label)
+            found[i].also.append(label)
     return found, len(tried)
 
 
 class _Geometry:
     """The rest pose's frames, axes and shapes, and the matching of one isometry against them."""
 
-    def __init__(self, model, data):
-        self.m, self.d = model, data
+    def __init__(self, model, data, near: float):
+        self.m, self.d, self.near = model, data, near
         self.children = [[c for c in range(1, model.nbody) if model.body_parentid[c] == b] for b in range(model.nbody)]
         points = np.concatenate([data.xpos[1:], data.xipos[1:], data.geom_xpos[model.geom_bodyid > 0]])
         root = data.xpos[1] if model.nbody > 1 else np.zeros(3)
@@ -136,7 +143,7 @@ class _Geometry:
             com = [np.linalg.norm(t @ d.xipos[b] - d.xipos[c]) for c in options]
             k = int(np.argmin(np.add(frame, com)))
             c = options[k]
-            if frame[k] > NEAR * self.size:
+            if frame[k] > self.near * self.size:
                 return None, 0.0
             misfit = max(misfit, frame[k] / self.size)
             if frame[k] > EXACT * self.size:
@@ -165,7 +172,7 @@ class _Geometry:
                 align = [float(axis @ d.xaxis[k]) for k in options]
                 i = int(np.argmax(np.abs(align)))
                 k, dot = options[i], align[i]
-                if abs(dot) < 1 - NEAR:
+                if abs(dot) < 1 - self.near:
                     return None
                 targets.remove(k)
                 sign = 1 if dot > 0 else -1
@@ -226,13 +233,21 @@ class _Geometry:
 
     def _compare_actuators(self, a: int, b: int, sign: int, issues: list[str]) -> None:
         m = self.m
-        who = f"actuator {_name(m, 'actuator', a)} → {'-' if sign < 0 else ''}{_name(m, 'actuator', b)}"
+        who = f"actuator {_label(m, 'actuator', a)} → {'-' if sign < 0 else ''}{_label(m, 'actuator', b)}"
         if not _close(abs(m.actuator_gear[a]), abs(m.actuator_gear[b])):
             issues.append(f"{who}: gear {m.actuator_gear[a, 0]:g} ≠ ±{m.actuator_gear[b, 0]:g}")
         for attr in ("actuator_ctrlrange", "actuator_forcerange"):
             if not _close(sorted(sign * getattr(m, attr)[a]), getattr(m, attr)[b]):
-                issues.append(f"{who}: {attr.split('_')[1]} {getattr(m, attr)[a].tolist()} ≠ {getattr(m, attr)[b].tolist()} up to sign")
-        for attr in ("actuator_gainprm", "actuator_biasprm", "actuator_dynprm", "actuator_dyntype", "actuator_gaintype"):
+                issues.append(
+                    f"{who}: {attr.split('_')[1]} {getattr(m, attr)[a].tolist()} ≠ {getattr(m, attr)[b].tolist()} up to sign"
+                )
+        for attr in (
+            "actuator_gainprm",
+            "actuator_biasprm",
+            "actuator_dynprm",
+            "actuator_dyntype",
+            "actuator_gaintype",
+        ):
             if not _close(getattr(m, attr)[a], getattr(m, attr)[b]):
                 issues.append(f"{who}: {attr.split('_')[1]} differs")
 
@@ -247,17 +262,25 @@ class _Geometry:
         if np.linalg.norm(t @ d.xipos[b] - d.xipos[c]) > EXACT * self.size:
             issues.append(f"{who}: centre of mass {np.linalg.norm(t @ d.xipos[b] - d.xipos[c]):.3g} off")
         mine, theirs = (
-            [g for g in np.flatnonzero(m.geom_bodyid == x) if not (m.geom_type[g] == PLANE and abs(d.geom_xmat[g, 8]) == 1)]
+            [
+                g
+                for g in np.flatnonzero(m.geom_bodyid == x)
+                if not (m.geom_type[g] == PLANE and abs(d.geom_xmat[g, 8]) == 1)
+            ]
             for x in (b, c)
         )
         if len(mine) != len(theirs):
             issues.append(f"{who}: {len(mine)} geoms ≠ {len(theirs)}")
             return
         for g in mine:
-            h = min(theirs, key=lambda h: np.linalg.norm(t @ d.geom_xpos[g] - d.geom_xpos[h]))
+            same = [h for h in theirs if m.geom_type[h] == m.geom_type[g]] or theirs
+            h = min(same, key=lambda h: np.linalg.norm(t @ d.geom_xpos[g] - d.geom_xpos[h]))
             theirs.remove(h)
+            visual = " (visual only)" if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0 else ""
             if m.geom_type[g] != m.geom_type[h] or not _close(_shape(m, d, g, t), _shape(m, d, h, np.eye(3))):
-                issues.append(f"{who}: geom {_name(m, 'geom', g)} ≠ {_name(m, 'geom', h)} in place, type or size")
+                issues.append(
+                    f"{who}: geom {_name(m, 'geom', g)}{visual} ≠ {_name(m, 'geom', h)} in place, type or size"
+                )
             elif not _close(m.geom_friction[g], m.geom_friction[h]):
                 issues.append(f"{who}: geom {_name(m, 'geom', g)}'s friction differs")
 
@@ -284,3 +307,8 @@ def _name(m, kind: str, i: int) -> str:
     return name if name else f"#{int(i)}"
 
 
+def _label(m, kind: str, i: int) -> str:
+    """A name for messages: an unnamed actuator by its index and the joint it drives."""
+    if kind == "actuator" and not m.actuator(int(i)).name and m.actuator_trntype[i] == TRN_JOINT:
+        return f"#{int(i)} (on {_name(m, 'joint', m.actuator_trnid[i, 0])})"
+    return _name(m, kind, i)

@@ -16,6 +16,7 @@ from gisd.envs.symmetry_report import SymmetryReport
 from gisd.groups import CyclicGroup, DihedralGroup, Representation
 
 MAX_ELEMENT_ORDER = 48
+PRECEDENCE = ("step state", "step reward", "step observation", "observation", "reset")
 
 
 @dataclass
@@ -32,13 +33,16 @@ class Verdict:
         return self.reason is None and self.report is not None and self.report.ok
 
     def worst(self) -> dict | None:
-        """The largest error relative to its tolerance: its size, which check and which part of the state."""
+        """The largest error relative to its tolerance in the first failing check of `PRECEDENCE`: its size, which
+        check and which part of the state."""
         if self.report is None:
             return None
         bad = self.report.failures
         if not bad:
             return None
-        e = max(bad, key=lambda e: e.max / max(e.tol, 1e-300))
+        # where the dynamics fail names the joint; observations and resets only follow from it
+        first = min(PRECEDENCE.index(e.check) for e in bad)
+        e = max((e for e in bad if PRECEDENCE.index(e.check) == first), key=lambda e: e.max / max(e.tol, 1e-300))
         return {"error": e.max, "tol": e.tol, "check": e.check, "where": e.group, "element": e.element}
 
 
@@ -68,29 +72,35 @@ def sample_transitions(env, n: int, seed: int) -> tuple[list[np.ndarray], list[n
     return states, actions
 
 
+def _powers(matrix: np.ndarray):
+    """g·obs = M^k obs for g = r^k (or s): a map of a cyclic group's elements that need not be a homomorphism."""
+    return lambda g, obs: np.linalg.matrix_power(matrix, g.rotation + g.flip) @ np.asarray(obs, dtype=np.float64)
+
+
 def prove(env, candidate: Candidate, transitions, *, samples: int, seed: int, tol: float, resets: int) -> Verdict:
     """Fit the observation map of `candidate`, then check its cyclic subgroup with `check_symmetry`."""
     parts = candidate.parts
     obs = fit_observation_map(*pairs_of_observations(env, *transitions, parts.state, parts.ctrl), tol)
     verdict = Verdict(candidate, obs)
-    order = order_of([parts.state, parts.ctrl, obs.matrix])
+    order = order_of([parts.state, parts.ctrl])
     if order is None:
-        verdict.reason = f"the observation map has no order up to {MAX_ELEMENT_ORDER}"
+        verdict.reason = f"its map of the state has no order up to {MAX_ELEMENT_ORDER}"
         return verdict
     mirror = np.linalg.det(candidate.generator.plane) < 0
     group = DihedralGroup(1) if order == 2 and mirror else CyclicGroup(order)
     try:
-        symmetry = Symmetry(
-            group,
-            action_rep=Representation.from_generators(group, [parts.ctrl], name="action"),
-            state_rep=Representation.from_generators(group, [parts.state], name="state"),
-            obs_rep=Representation.from_generators(group, [obs.matrix], name="observation"),
-            skill_irreps="trivial",
-            state_groups=state_groups(env.model),
-        )
-    except ValueError as exc:
-        verdict.reason = f"no representation of {group.name}: {exc}"
-        return verdict
+        obs_rep = Representation.from_generators(group, [obs.matrix], name="observation")
+    except ValueError:  # the fitted map is no representation: the checker still measures its errors
+        obs_rep = None
+    symmetry = Symmetry(
+        group,
+        action_rep=Representation.from_generators(group, [parts.ctrl], name="action"),
+        state_rep=Representation.from_generators(group, [parts.state], name="state"),
+        obs_rep=obs_rep,
+        obs_transform=None if obs_rep is not None else _powers(obs.matrix),
+        skill_irreps="trivial",
+        state_groups=state_groups(env.model),
+    )
     env.symmetry = symmetry
     try:
         verdict.report = check_symmetry(env, samples=samples, seed=seed, tol=tol, reset_samples=resets)

@@ -11,10 +11,12 @@ import numpy as np
 from gisd.envs.discovery.access import StateAccess, access
 from gisd.envs.discovery.declaration import module_text
 from gisd.envs.discovery.group import Element, close, name_group
-from gisd.envs.discovery.propose import Candidate, propose
+from gisd.envs.discovery.propose import LOOSE, Candidate, propose
 from gisd.envs.discovery.prove import Verdict, prove, sample_transitions
 from gisd.envs.named_symmetry import NamedGenerator, generator_from_matrices
 from gisd.groups import PlanarGroup
+
+NEAREST = 3  # candidates shown when nothing beyond the identity holds
 
 
 @dataclass
@@ -92,7 +94,9 @@ class Finding:
             class_name=f"{base.__name__}{self.group.name}",
             horizon=horizon,
             group=self.group.name,
-            generators=[(f"{name!r}: {e.label}", g) for name, e, g in zip(self.group.generators, self.generators, self.named)],
+            generators=[
+                (f"{name!r}: {e.label}", g) for name, e, g in zip(self.group.generators, self.generators, self.named)
+            ],
             observation=[e.obs for e in self.generators],
         )
 
@@ -108,6 +112,12 @@ def find_symmetry(env, *, samples: int = 32, seed: int = 0, tol: float = 1e-6, r
         for c in candidates
         if not c.trivial
     ]
+    if not any(v.proved for v in verdicts):  # the nearest candidates, to say how far the robot is from one
+        seen = [c.parts for c in candidates]
+        nearer = [c for c in propose(sim.model, near=LOOSE)[0] if not c.trivial]
+        nearer = [c for c in nearer if not any(all(np.array_equal(a, b) for a, b in zip(c.parts, p)) for p in seen)]
+        for c in sorted(nearer, key=lambda c: c.misfit)[: NEAREST - len(verdicts)]:
+            verdicts.append(prove(sim, c, transitions, samples=samples, seed=seed, tol=tol, resets=resets))
     name = getattr(env.spec, "id", None) or type(env.unwrapped).__name__
     proved = [_element(v) for v in verdicts if v.proved]
     elements = close(proved) if proved else [None]
@@ -117,7 +127,10 @@ def find_symmetry(env, *, samples: int = 32, seed: int = 0, tol: float = 1e-6, r
         finding.group = name_group([])[0]
     elif named is not None:
         finding.group, finding.generators = named
-        finding.named = [generator_from_matrices(sim.model, e.plane, e.state[: sim.model.nq, : sim.model.nq], e.action) for e in finding.generators]
+        finding.named = [
+            generator_from_matrices(sim.model, e.plane, e.state[: sim.model.nq, : sim.model.nq], e.action)
+            for e in finding.generators
+        ]
     finding.seconds = time.perf_counter() - start
     return finding
 
@@ -140,7 +153,13 @@ def _in_names(g: NamedGenerator) -> str:
 def _verdict_line(v: Verdict) -> str:
     c = v.candidate
     head = c.label + (f" (= {', '.join(c.also)})" if c.also else "")
-    model = "model matches exactly" if not c.mismatches else f"{len(c.mismatches)} model mismatches: " + "; ".join(c.mismatches[:3]) + ("; …" if len(c.mismatches) > 3 else "")
+    model = (
+        "model matches exactly"
+        if not c.mismatches
+        else f"{len(c.mismatches)} model mismatches: "
+        + "; ".join(c.mismatches[:3])
+        + ("; …" if len(c.mismatches) > 3 else "")
+    )
     if v.proved:
         return f"{head}: proved ({model})"
     if v.reason:
@@ -158,7 +177,9 @@ def _verdict_dict(v: Verdict) -> dict:
         "proved": v.proved,
         "reason": v.reason,
         "worst": v.worst(),
-        "errors": None if v.report is None else [e.__dict__ | {"indices": list(e.indices)} for e in v.report.errors if not e.ok],
+        "errors": None
+        if v.report is None
+        else [e.__dict__ | {"indices": list(e.indices)} for e in v.report.errors if not e.ok],
         "model_mismatches": c.mismatches,
         "joints": dict(c.generator.joints),
         "actuators": dict(c.generator.actuators),
