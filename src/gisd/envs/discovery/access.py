@@ -18,8 +18,9 @@ def mujoco_get_state(env) -> np.ndarray:
 
 
 def mujoco_set_state(env, state: np.ndarray):
-    """Set qpos ⊕ qvel ⊕ act, with the solver's warm start cleared and the contact forces computed, so that both
-    the next step and the observation are functions of the state alone; returns the observation."""
+    """Set qpos ⊕ qvel ⊕ act, with the solver's warm start cleared, the controls zeroed (a state carries none, and
+    observations of actuator forces read them) and the contact forces computed, so that both the next step and
+    the observation are functions of the state alone; returns the observation."""
     base = env.unwrapped
     m, d = base.model, base.data
     state = np.asarray(state, dtype=np.float64)
@@ -27,6 +28,7 @@ def mujoco_set_state(env, state: np.ndarray):
         raise ValueError(f"a state is a vector of size {m.nq + m.nv + m.na} (qpos ⊕ qvel ⊕ act), got {state.shape}")
     d.qpos[:], d.qvel[:], d.act[:] = state[: m.nq], state[m.nq : m.nq + m.nv], state[m.nq + m.nv :]
     d.qacc_warmstart[:] = 0.0
+    d.ctrl[:] = 0.0
     mujoco.mj_forward(m, d)
     mujoco.mj_rnePostConstraint(m, d)  # cfrc_ext, which Gymnasium's steps compute and some observations read
     return base._get_obs()

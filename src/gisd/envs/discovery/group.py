@@ -32,10 +32,10 @@ class Element:
     def parts(self) -> tuple[np.ndarray, ...]:
         return (self.state, self.action, self.obs, self.plane)
 
-    def key(self) -> bytes:
-        """Equal for elements that act alike on state, actions and observations (the plane may differ: a mirror
-        in a planar robot's own plane acts as the identity)."""
-        return b"".join(np.round(m, 9).tobytes() for m in self.parts[:3]) + bytes(4)
+    def same(self, other: "Element") -> bool:
+        """Whether both act alike on state, actions and observations (the plane may differ: a mirror in a planar
+        robot's own plane acts as the identity); orthogonal maps such as a 120° turn agree up to rounding."""
+        return all(np.allclose(a, b, atol=1e-9) for a, b in zip(self.parts[:3], other.parts[:3]))
 
     @property
     def mirror(self) -> bool:
@@ -61,15 +61,13 @@ def close(generators: list[Element]) -> list[Element]:
     if not generators:
         return []
     out = [identity_like(generators[0])]
-    seen = {out[0].key()}
     frontier = list(out)
     while frontier:
         nxt = []
         for e in frontier:
             for g in generators:
                 p = e * g
-                if p.key() not in seen:
-                    seen.add(p.key())
+                if not any(p.same(q) for q in out):
                     out.append(p)
                     nxt.append(p)
                     if len(out) > MAX_GROUP_ORDER:
@@ -79,11 +77,13 @@ def close(generators: list[Element]) -> list[Element]:
 
 
 def order(e: Element) -> int:
-    p, k = e, 1
-    identity = identity_like(e).key()
-    while p.key() != identity:
-        p, k = p * e, k + 1
-    return k
+    """The least k with e^k the identity (ValueError past MAX_GROUP_ORDER)."""
+    p, identity = e, identity_like(e)
+    for k in range(1, MAX_GROUP_ORDER + 1):
+        if p.same(identity):
+            return k
+        p = p * e
+    raise ValueError(f"{e.label} has no order up to {MAX_GROUP_ORDER}")
 
 
 def name_group(elements: list[Element]) -> tuple[PlanarGroup, list[Element]] | None:
@@ -104,7 +104,7 @@ def name_group(elements: list[Element]) -> tuple[PlanarGroup, list[Element]] | N
     rs = [e for e in turns if order(e) == half] if half > 1 else [None]
     for r in rs:
         for s in mirrors:
-            if r is None or (s * r * s).key() == _power(r, half - 1).key():
+            if r is None or (s * r * s).same(_power(r, half - 1)):
                 return DihedralGroup(half), ([r] if r is not None else []) + [s]
     return None
 

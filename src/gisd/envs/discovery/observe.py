@@ -4,8 +4,8 @@ states, a signed permutation where the coordinates allow.
 Each coordinate of obs(g·s) is paired with the coordinate of obs(s) that it equals up to sign on every sample (an
 optimal assignment, so that the pairing is one to one). Coordinates left unpaired are fitted together by least
 squares on the unpaired coordinates of obs(s): vectors turned by 2π/3 land here, and their block of ρ_obs is
-an orthogonal matrix when the fit is exact. What no fit explains is reported as having no image: an
-observation that breaks the symmetry, such as a sensor on one side.
+an orthogonal matrix when the fit is exact. What no fit explains is reported as having no image (an
+observation that breaks the symmetry, such as a sensor on one side) and keeps its nearest partner.
 """
 
 from __future__ import annotations
@@ -54,9 +54,14 @@ def fit_observation_map(x: np.ndarray, y: np.ndarray, tol: float) -> Observation
     matrix[rows[paired], cols[paired]] = np.where(plus[rows, cols] <= minus[rows, cols], 1.0, -1.0)[paired]
     out_left, in_left = rows[~paired], cols[~paired]
     if len(out_left):
-        block, _, _, _ = np.linalg.lstsq(x[:, in_left], y[:, out_left], rcond=None)
-        u, _, vt = np.linalg.svd(block.T)
-        matrix[np.ix_(out_left, in_left)] = u @ vt  # the nearest orthogonal block
+        block = np.linalg.lstsq(x[:, in_left], y[:, out_left], rcond=None)[0].T  # (out, in)
+        fitted = np.abs(y[:, out_left] - x[:, in_left] @ block.T).max(axis=0) <= scale[out_left]
+        matrix[np.ix_(out_left[fitted], in_left)] = block[fitted]
+        # what no fit explains keeps its nearest partner, so that the map stays orthogonal where it can
+        rest = ~fitted
+        matrix[out_left[rest], in_left[rest]] = np.where(
+            plus[out_left, in_left] <= minus[out_left, in_left], 1.0, -1.0
+        )[rest]
     residual = np.abs(y - x @ matrix.T)
     unexplained = np.flatnonzero(residual.max(axis=0) > scale).tolist()
     return ObservationMap(matrix, unexplained, float(residual.max()) if residual.size else 0.0)

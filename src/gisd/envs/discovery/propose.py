@@ -36,6 +36,7 @@ mujoco = lazy_import("mujoco")
 MAX_ORDER = 8  # turns by 2π/k and mirrors at π/k for k up to this
 EXACT = 1e-6  # a relative difference below this is a match
 NEAR = 0.1  # a body's image may lie this fraction of the robot's size from its partner and still be a candidate
+PYRAMIDAL = 0  # mjtCone: the default friction cone, a pyramid (only D4 of the floor's axes keeps it)
 LOOSE = 0.5  # how far the nearest candidates may be, sought when nothing beyond the identity holds
 PLANE, SPHERE, CAPSULE, CYLINDER = 0, 2, 3, 5  # mjtGeom; a horizontal plane is an infinite floor, left out
 
@@ -121,6 +122,8 @@ class _Geometry:
             return None
         for b, c in bodies.items():
             self._compare_bodies(t, b, c, issues)
+        if self.m.opt.cone == PYRAMIDAL and not np.all(np.isin(plane, (-1.0, 0.0, 1.0))):
+            issues.append("pyramidal friction cones: their edges lie along the floor's axes, which this isometry turns")
         try:
             joint_gen = NamedGenerator(plane, joints=joints)
             actuators = self._actuators(joint_gen, issues)

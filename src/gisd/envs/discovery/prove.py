@@ -57,16 +57,22 @@ def order_of(matrices: list[np.ndarray]) -> int | None:
 
 
 def sample_transitions(env, n: int, seed: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """States from random-action rollouts (a fresh start every 20 steps) and one random action for each."""
-    rng = np.random.default_rng(seed)
-    env.action_space.seed(seed)
+    """States from random-action rollouts, taken at random gaps as the checker takes them (so that they reach
+    the contacts and falls it will test), and one random action for each."""
+    rng = np.random.default_rng(seed + 1)  # not the checker's own stream: the fit and the proof see other states
+    env.action_space.seed(seed + 1)
+    horizon = int(getattr(env.spec, "max_episode_steps", None) or 200)
+    gap = max(1, horizon // 16)
     states, actions = [], []
-    env.reset(seed=seed)
-    for i in range(n):
-        if i % 20 == 19:
-            env.reset()
-        for _ in range(int(rng.integers(1, 6))):
-            env.step(env.action_space.sample())
+    env.reset(seed=seed + 1)
+    t = 0
+    while len(states) < n:
+        for _ in range(int(rng.integers(1, 2 * gap + 1))):
+            terminated = env.step(env.action_space.sample())[2]
+            t += 1
+            if terminated or t >= horizon:
+                env.reset()
+                t = 0
         states.append(env.get_state())
         actions.append(np.asarray(env.action_space.sample(), dtype=np.float64))
     return states, actions
@@ -80,7 +86,8 @@ def _powers(matrix: np.ndarray):
 def prove(env, candidate: Candidate, transitions, *, samples: int, seed: int, tol: float, resets: int) -> Verdict:
     """Fit the observation map of `candidate`, then check its cyclic subgroup with `check_symmetry`."""
     parts = candidate.parts
-    obs = fit_observation_map(*pairs_of_observations(env, *transitions, parts.state, parts.ctrl), tol)
+    before, after = pairs_of_observations(env, *transitions, parts.state, parts.ctrl)
+    obs = fit_observation_map(before, after, tol)
     verdict = Verdict(candidate, obs)
     order = order_of([parts.state, parts.ctrl])
     if order is None:
@@ -100,6 +107,8 @@ def prove(env, candidate: Candidate, transitions, *, samples: int, seed: int, to
         obs_transform=None if obs_rep is not None else _powers(obs.matrix),
         skill_irreps="trivial",
         state_groups=state_groups(env.model),
+        # observations such as contact forces run to thousands: their error is measured relative to that scale
+        obs_tol=tol * max(1.0, float(np.abs(before).max())),
     )
     env.symmetry = symmetry
     try:

@@ -106,7 +106,7 @@ def find_symmetry(env, *, samples: int = 32, seed: int = 0, tol: float = 1e-6, r
     start = time.perf_counter()
     sim = access(env)
     candidates, tried = propose(sim.model)
-    transitions = sample_transitions(sim, samples, seed)
+    transitions = sample_transitions(sim, 2 * samples, seed)
     verdicts = [
         prove(sim, c, transitions, samples=samples, seed=seed, tol=tol, resets=resets)
         for c in candidates
