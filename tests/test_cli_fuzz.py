@@ -74,6 +74,7 @@ LONG_WORK = {
     "downstream": [("gisd.downstream.run", "Downstream.collect_epoch")],
     "sweep": [("gisd.sweep", "run_sweep")],
     "check-symmetry": [("gisd.envs.checker", "check_symmetry")],  # run for real when small, see `bounded`
+    "find-symmetry": [("gisd.envs.discovery.search", "propose")],  # after the environment is built and checked
     "baseline": [("gisd.evaluation.baselines", "rollout")],
 }
 
@@ -492,6 +493,7 @@ def minimal_lines(f, fresh: str = "@fresh") -> dict[str, list[str]]:
         "downstream": ["downstream", str(f["ant_run"]), "--task", "ant-multigoal", "--out", fresh],
         "sweep": ["sweep", "--env", "arena", "--algos", "gisd", "--seeds", "0", "--steps", "800", "--out", fresh],
         "check-symmetry": ["check-symmetry", "--env", "arena", "--samples", "2", "--reset-samples", "0"],
+        "find-symmetry": ["find-symmetry", "--env", "ant", "--samples", "2"],
         "baseline": ["baseline", "--env", "arena", "--skills", "2", "--draws", "1"],
     }
 
