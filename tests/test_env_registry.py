@@ -174,7 +174,7 @@ def test_make_vector_takes_the_specs_back_end():
                 assert type(venv) is spec.vector_backend() and venv.max_episode_steps == spec.horizon
     with make_vector("ant-multigoal", 2, seed=0) as looped:
         assert isinstance(looped, GymLoopVectorEnv)
-    with pytest.raises(ValueError, match=r"stepped in threads only \(ant\)"):
+    with pytest.raises(ValueError, match=r"stepped in threads only \(ant, ant-d4\)"):
         make_vector("maze", 2, threads=1)
 
 

@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from gisd.envs.ant import AntEnv, ant_symmetry
+from gisd.envs.ant import AntD4Env, AntEnv, ant_d4_symmetry, ant_symmetry
 from gisd.envs.checker import check_symmetry
 from gisd.envs.discovery import declared_base, find_symmetry
 from gisd.envs.quadruped import QuadrupedStateEnv
@@ -41,6 +41,18 @@ def test_the_ant_is_d4_found_in_a_minute_with_its_declared_quarter_turn(ant):
     assert np.array_equal(r.state, declared.state_rep(g)) and np.array_equal(r.action, declared.action_rep(g))
     assert np.array_equal(r.obs, declared.obs_rep(g))
     assert dict(finding.named[0].joints)["ankle_1"] == "-ankle_2"
+
+
+def test_the_ants_d4_declaration_is_the_group_found_and_holds(ant):
+    env, finding = ant
+    declared = ant_d4_symmetry(env.model)
+    for g, found in zip(declared.group.generators, finding.generators):
+        assert np.array_equal(declared.state_rep(g), found.state) and np.array_equal(
+            declared.action_rep(g), found.action
+        )
+        assert np.array_equal(declared.xy_rep(g), found.plane)
+    report = check_symmetry(AntD4Env(), samples=8, reset_samples=200)
+    assert report.ok and report.group == "D4", report.format()
 
 
 def test_the_written_declaration_imports_and_passes_the_checker(ant, tmp_path, monkeypatch):

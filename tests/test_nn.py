@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from torch import nn
 
+from gisd.envs.ant import ant_d4_symmetry
 from gisd.groups import (
     CyclicGroup,
     DihedralGroup,
@@ -63,6 +64,8 @@ def ant_reps():
 
 
 ANT_OBS, ANT_ACTION = ant_reps()
+_ANT_D4 = ant_d4_symmetry()
+ANT_D4_OBS, ANT_D4_ACTION = _ANT_D4.obs_rep, _ANT_D4.action_rep  # D4: the quarter turn and the mirror y → -y
 
 
 def scrambled(rep: Representation, seed: int) -> Representation:
@@ -135,6 +138,8 @@ def test_linear_on_ant_and_the_45_degree_irrep():
     cases = [
         (ANT_OBS, C4.regular_representation() * 8),
         (C4.regular_representation() * 4, ANT_ACTION),
+        (ANT_D4_OBS, D4.regular_representation() * 4),
+        (D4.regular_representation() * 2, ANT_D4_ACTION),
         (rot45 * 2 + C8.irrep(3), C8.regular_representation() * 2),
         (C8.regular_representation() * 2, rot45),
     ]
@@ -151,6 +156,7 @@ def test_parameter_gradient_is_exact():
     cases = [
         (ANT_OBS, C4.regular_representation() * 2),
         (C4.regular_representation() * 2, C4.regular_representation()),
+        (ANT_D4_OBS, D4.regular_representation()),
         (D4.regular_representation(), direct_sum(list(D4.irreps()))),
         (C8.regular_representation(), C8.irrep(1)),
     ]
@@ -183,14 +189,16 @@ class _Assemble(torch.nn.Module):
         return member_linear(x, *self.layer.assemble())
 
 
-def test_checker_flags_a_weight_off_the_commutant():
-    layer = randomize_(EquivariantLinear(ANT_OBS, C4.regular_representation() * 8))
+@pytest.mark.parametrize("rep_in", [ANT_OBS, ANT_D4_OBS], ids=lambda r: r.group.name)
+def test_checker_flags_a_weight_off_the_commutant(rep_in):
+    rep_out = rep_in.group.regular_representation() * 8
+    layer = randomize_(EquivariantLinear(rep_in, rep_out))
     W, b = (t.detach() for t in layer.assemble())
     noise = 0.1 * torch.randn_like(W)
     layer.assemble = lambda: (W + noise, b)  # what a bug in the basis would produce
     layer.clear_cache()
     assert commutant_error(layer) > BROKEN
-    assert equivariance_error(layer, ANT_OBS, C4.regular_representation() * 8) > BROKEN
+    assert equivariance_error(layer, rep_in, rep_out) > BROKEN
 
 
 def test_init_matches_nn_linear_output_scale():
@@ -340,7 +348,7 @@ def log_prob_invariance_error(policy, rep_in, action_rep, seed=0):
 
 @pytest.mark.parametrize("group", [C4, D4], ids=lambda G: G.name)
 def test_policy_mean_and_log_std_transform_and_log_prob_is_invariant(group):
-    cases = [(ANT_OBS, ANT_ACTION)] if group == C4 else []
+    cases = [(ANT_OBS, ANT_ACTION) if group == C4 else (ANT_D4_OBS, ANT_D4_ACTION)]
     cases.append(group_reps(group))
     for rep_in, action_rep in cases:
         policy = randomize_(EquivariantGaussianPolicy(rep_in, action_rep, hidden=(8 * group.order,)), seed=6)
@@ -350,13 +358,14 @@ def test_policy_mean_and_log_std_transform_and_log_prob_is_invariant(group):
         assert float(log_std.min()) >= LOG_STD_BOUNDS[0] and float(log_std.max()) <= LOG_STD_BOUNDS[1]
 
 
-def test_checker_flags_a_log_std_that_flips_sign_with_the_action():
-    policy = randomize_(EquivariantGaussianPolicy(ANT_OBS, ANT_ACTION, hidden=(64,)), seed=7)
+@pytest.mark.parametrize("obs, action", [(ANT_OBS, ANT_ACTION), (ANT_D4_OBS, ANT_D4_ACTION)], ids=["C4", "D4"])
+def test_checker_flags_a_log_std_that_flips_sign_with_the_action(obs, action):
+    policy = randomize_(EquivariantGaussianPolicy(obs, action, hidden=(64,)), seed=7)
     policy.log_std_head = randomize_(
-        EquivariantLinear(policy.mean_head.rep_in, ANT_ACTION), seed=7
+        EquivariantLinear(policy.mean_head.rep_in, action), seed=7
     )  # log σ moved by ρ_A, not |ρ_A|
-    assert equivariance_error(policy, ANT_OBS, (ANT_ACTION, ANT_ACTION.abs())) > BROKEN
-    assert log_prob_invariance_error(policy, ANT_OBS, ANT_ACTION) > BROKEN
+    assert equivariance_error(policy, obs, (action, action.abs())) > BROKEN
+    assert log_prob_invariance_error(policy, obs, action) > BROKEN
 
 
 def test_tanh_gaussian_log_prob_matches_the_change_of_variables():

@@ -27,10 +27,10 @@ import os
 import gymnasium as gym
 import numpy as np
 
-from gisd.envs.named_symmetry import NamedGenerator, NamedRepresentations, named_representations, turn
+from gisd.envs.named_symmetry import NamedGenerator, NamedRepresentations, mirror, named_representations, turn
 from gisd.envs.spec import EnvSpec, lazy_import, register
 from gisd.envs.symmetry import Symmetry
-from gisd.groups import CyclicGroup, Representation, signed_permutation_representation
+from gisd.groups import CyclicGroup, DihedralGroup, Representation, signed_permutation_representation
 
 mujoco = lazy_import("mujoco")  # loaded with the first model: importing gisd.envs stays light
 
@@ -95,6 +95,35 @@ def quarter_turn() -> NamedGenerator:
         joints[f"hip_{k + 1}"] = f"hip_{nxt + 1}"
         joints[f"ankle_{k + 1}"] = ("-" if ANKLE_SIGNS[k] * ANKLE_SIGNS[nxt] < 0 else "") + f"ankle_{nxt + 1}"
     return NamedGenerator(turn(90), joints=joints)
+
+
+def mirror_x_axis() -> NamedGenerator:
+    """The mirror y → -y in names: leg 1 ↔ leg 4 and leg 2 ↔ leg 3 (at ±45° and ±135°), each hip reversed (its
+    vertical axis is a pseudovector, which the mirror reverses), each ankle kept (the mirror carries ankle k's
+    axis onto its partner's). With the quarter turn it generates D4, which `gisd find-symmetry --env ant` proves.
+    """
+    joints = {}
+    for k in range(1, 5):
+        partner = 5 - k
+        joints[f"hip_{k}"], joints[f"ankle_{k}"] = f"-hip_{partner}", f"ankle_{partner}"
+    return NamedGenerator(mirror(0), joints=joints)
+
+
+def ant_d4_symmetry(model: mujoco.MjModel | None = None) -> Symmetry:
+    """The Ant's D4 symmetry: the C4 of `ant_symmetry` (the same r) and the mirror s = `mirror_x_axis()`."""
+    d4 = DihedralGroup(4)
+    gens = [quarter_turn(), mirror_x_axis()]
+    reps = named_representations(model or load_ant_model(), d4, gens, name="ant_d4")
+    return Symmetry(
+        d4,
+        action_rep=reps.action,
+        state_rep=reps.state,
+        obs_rep=reps.state,
+        skill_irreps="rot1",  # D4's 2-D irrep: (x, y) itself
+        xy_rep=Representation.from_generators(d4, [g.plane for g in gens], name="xy"),
+        obs_groups=ANT_OBS_GROUPS,
+        state_groups=ANT_OBS_GROUPS,
+    )
 
 
 def ant_representations(model: mujoco.MjModel | None = None) -> NamedRepresentations:
@@ -224,21 +253,40 @@ class AntEnv(gym.Env):
         mujoco.mj_forward(self.model, self.data)
 
 
-register(
-    EnvSpec(
-        name="ant",
-        id="gisd/Ant-v0",
-        entry_point="gisd.envs.ant:AntEnv",
+class AntD4Env(AntEnv):
+    """The same Ant declaring its whole symmetry group D4 (quarter turns and mirrors) instead of C4."""
+
+    def _default_symmetry(self) -> Symmetry:
+        return ant_d4_symmetry(self.model)
+
+
+def _ant_spec(name: str, id: str, entry_point: str, **more) -> EnvSpec:
+    """The Ant's spec under one declared group: the same presets, batches and coverage region."""
+    return EnvSpec(
+        name=name,
+        id=id,
+        entry_point=entry_point,
         horizon=EPISODE_STEPS,
         preset=dict(num_envs=8, grad_steps=50, steps=10_000_000, eval_every=10, checkpoint_every=10),
         metra=dict(normalize_obs="preset"),
         # METRA's code normalises Ant observations; GISD does the same with the orbit average of those statistics,
         # which keeps it exactly equivariant (docs/results/ant/README.md has the evidence and its limits)
         gisd=dict(policy="partial", irreps="rot1", normalize_obs="orbit"),
-        more_presets={"gisd-paper": dict(algo="gisd", policy="partial", irreps="rot1")},
         vector="gisd.envs.vector:AntVectorEnv",
         vector_threads=True,
         coverage_region=AntEnv.coverage_region,
+        **more,
+    )
+
+
+register(
+    _ant_spec(
+        "ant",
+        "gisd/Ant-v0",
+        "gisd.envs.ant:AntEnv",
+        more_presets={"gisd-paper": dict(algo="gisd", policy="partial", irreps="rot1")},
         tasks=("ant-multigoal",),
     )
 )
+# The Ant under D4 (GISD's skills in D4's 2-D irrep rot1) under its own name, so that the C4 presets stay as they are
+register(_ant_spec("ant-d4", "gisd/AntD4-v0", "gisd.envs.ant:AntD4Env"))

@@ -89,6 +89,7 @@ OFFICIAL: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
 }
 """The preset statistics (mean, std) of METRA's official code, per environment."""
 SOURCES = ("official", "recomputed")
+OFFICIAL["ant-d4"] = OFFICIAL["ant"]  # the same robot and observation, declaring its whole group
 
 
 def compute_observation_statistics(env: str, rollouts: int = 10_000, steps: int = 50, batch: int = 100, seed: int = 0):
