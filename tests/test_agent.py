@@ -10,7 +10,7 @@ from gisd.agents.methods import build_agent
 from gisd.agents.networks import orbit_averaged_statistics
 from gisd.agents.pe_sac import PartialCritic
 from gisd.agents.symmetry import agent_symmetry_errors
-from gisd.envs.ant import ant_symmetry
+from gisd.envs.ant import ant_d4_symmetry, ant_symmetry
 from gisd.groups import CyclicGroup, FourierSpace, regular_representation
 from gisd.nn import act
 from gisd.training.config import preset
@@ -18,10 +18,14 @@ from gisd.training.config import preset
 torch.set_num_threads(1)
 
 
-def small_agent(policy="equivariant", algo="gisd", hidden=(32, 32), **over):
+SYMMETRIES = {"C4": ("ant-gisd", ant_symmetry), "D4": ("ant-d4-gisd", ant_d4_symmetry)}  # the Ant's two declarations
+
+
+def small_agent(policy="equivariant", algo="gisd", hidden=(32, 32), group="C4", **over):
     torch.manual_seed(0)
-    sym = ant_symmetry()
-    cfg = preset("ant-gisd").override(algo=algo, policy=policy, hidden=hidden, partial_free_hidden=(16,), **over)
+    name, symmetry = SYMMETRIES[group]
+    sym = symmetry()
+    cfg = preset(name).override(algo=algo, policy=policy, hidden=hidden, partial_free_hidden=(16,), **over)
     return build_agent(cfg, (29,), 8, sym, torch.device("cpu")), sym
 
 
@@ -46,8 +50,9 @@ def symmetry_errors(agent, sym, batch):
     return agent_symmetry_errors(agent, sym, FourierSpace.from_spec(sym.group, "rot1").representation, batch)
 
 
-def test_gisd_reward_is_invariant_under_the_joint_action_with_random_networks():
-    agent, sym = small_agent()
+@pytest.mark.parametrize("group", SYMMETRIES)
+def test_gisd_reward_is_invariant_under_the_joint_action_with_random_networks(group):
+    agent, sym = small_agent(group=group)
     randomise(agent.phi)
     errs = symmetry_errors(agent, sym, random_batch(64, 2))
     assert errs["phi"] < 1e-5 and errs["reward"] < 1e-5
@@ -61,9 +66,10 @@ def test_metra_reward_is_not_invariant():
     assert errs["reward"] > 1e-2
 
 
+@pytest.mark.parametrize("group", SYMMETRIES)
 @pytest.mark.parametrize("policy", ["equivariant", "partial"])
-def test_actor_and_critics_stay_symmetric_after_training_steps(policy):
-    agent, sym = small_agent(policy=policy)
+def test_actor_and_critics_stay_symmetric_after_training_steps(policy, group):
+    agent, sym = small_agent(policy=policy, group=group)
     for i in range(5):
         agent.update(random_batch(64, 2, seed=i))
     errs = symmetry_errors(agent, sym, random_batch(32, 2, seed=99))
@@ -72,22 +78,22 @@ def test_actor_and_critics_stay_symmetric_after_training_steps(policy):
         assert errs["log_prob"] < 1e-4 and errs["critic"] < 1e-4
     # target critics track the trained critics and stay invariant too
     batch = random_batch(16, 2, seed=7)
-    g = sym.group.elements[1]
     space = FourierSpace.from_spec(sym.group, "rot1")
-    with torch.no_grad():
-        q = agent.target(batch["obs"], batch["skill"], batch["action"])
-        gq = agent.target(
-            act(sym.obs_rep, g, batch["obs"]),
-            act(space.representation, g, batch["skill"]),
-            act(sym.action_rep, g, batch["action"]),
-        )
-    tol = 1e-4 if policy == "equivariant" else None
-    if tol is not None:
-        assert float((q - gq).abs().max()) < tol
+    for g in sym.group.generators:  # the quarter turn, and D4's mirror
+        with torch.no_grad():
+            q = agent.target(batch["obs"], batch["skill"], batch["action"])
+            gq = agent.target(
+                act(sym.obs_rep, g, batch["obs"]),
+                act(space.representation, g, batch["skill"]),
+                act(sym.action_rep, g, batch["action"]),
+            )
+        if policy == "equivariant":
+            assert float((q - gq).abs().max()) < 1e-4
 
 
-def test_plain_policy_breaks_equivariance():
-    agent, sym = small_agent(policy="plain")
+@pytest.mark.parametrize("group", SYMMETRIES)
+def test_plain_policy_breaks_equivariance(group):
+    agent, sym = small_agent(policy="plain", group=group)
     randomise(agent.actor)
     randomise(agent.critic)
     errs = symmetry_errors(agent, sym, random_batch(32, 2))

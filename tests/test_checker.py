@@ -280,4 +280,4 @@ def test_command_json(broken_env_name, capsys):
 def test_command_unknown_env_is_one_line_listing_valid_names(capsys):
     assert main(["check-symmetry", "--env", "no-such-env"]) == 2
     err = capsys.readouterr().err.strip()
-    assert "\n" not in err and "no-such-env" in err and "ant, ant-multigoal" in err
+    assert "\n" not in err and "no-such-env" in err and "ant, ant-d4, ant-multigoal" in err

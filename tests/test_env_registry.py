@@ -127,7 +127,7 @@ def test_an_unknown_environment_is_refused_naming_the_valid_ones():
     with pytest.raises(ValueError, match="no-such-env") as refused:
         spec_of("no-such-env")
     assert all(name in str(refused.value) for name in SPECS)
-    with pytest.raises(UserError, match="valid: ant, ant-multigoal, quadruped"):
+    with pytest.raises(UserError, match="valid: ant, ant-d4, ant-multigoal, quadruped"):
         Config(env="no-such-env").validate()
 
 
