@@ -129,5 +129,11 @@ class {class_name}({bases}):
 
 
 def _literal(value, indent: int) -> str:
+    """Python source for `value`, continued at `indent`: a joint map one entry a line, lists wrapped."""
+    if isinstance(value, dict) and all(isinstance(v, str) for v in value.values()):
+        if not value:
+            return "{}"
+        pad = " " * (indent + 4)
+        return "{\n" + "".join(f"{pad}{k!r}: {v!r},\n" for k, v in value.items()) + " " * indent + "}"
     text = pprint.pformat(value, width=112 - indent, compact=True, sort_dicts=False)
     return text.replace("\n", "\n" + " " * indent)
