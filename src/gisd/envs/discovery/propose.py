@@ -62,7 +62,7 @@ class Candidate:
     parts: PartMatrices
     mismatches: list[str] = field(default_factory=list)
     misfit: float = 0.0  # the largest distance of a body's image from its partner, over the robot's size
-    also: list[str] = field(default_factory=list)  # other isometries with the same action on the state
+    also: list[str] = field(default_factory=list)  # other isometries as close, with the same action on the state
 
     @property
     def trivial(self) -> bool:
@@ -88,11 +88,10 @@ def propose(model, near: float = NEAR) -> tuple[list[Candidate], int]:
         i = next((i for i, f in enumerate(found) if all(np.array_equal(a, b) for a, b in zip(f.parts, c.parts))), None)
         if i is None:
             found.append(c)
-        elif c.misfit < found[i].misfit:  # the isometry that fits best names the candidate
-            c.also = [found[i].label, *found[i].also]
-            found[i] = c
-        else:
+        elif abs(c.misfit - found[i].misfit) <= EXACT:  # another isometry that fits as well (a planar robot's)
             found[i].also.append(label)
+        elif c.misfit < found[i].misfit:  # the isometry that fits best names the candidate
+            found[i] = c
     return found, len(tried)
 
 

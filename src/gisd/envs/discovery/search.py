@@ -62,7 +62,7 @@ class Finding:
 
     def format(self) -> str:
         lines = [
-            f"{self.env}: {self.isometries} plane isometries tried, {len(self.candidates)} candidates proposed from "
+            f"{self.env}: {self.isometries} plane isometries tried, {len(self.candidates)} candidate{'s' if len(self.candidates) != 1 else ''} proposed from "
             f"the model, {len(self.proved)} proved by simulation ({self.seconds:.1f} s)"
         ]
         if self.group is None:
