@@ -127,7 +127,7 @@ def test_an_unknown_environment_is_refused_naming_the_valid_ones():
     with pytest.raises(ValueError, match="no-such-env") as refused:
         spec_of("no-such-env")
     assert all(name in str(refused.value) for name in SPECS)
-    with pytest.raises(UserError, match="valid: ant, ant-multigoal, quadruped"):
+    with pytest.raises(UserError, match="valid: ant, ant-d4, ant-multigoal, quadruped"):
         Config(env="no-such-env").validate()
 
 
@@ -174,7 +174,7 @@ def test_make_vector_takes_the_specs_back_end():
                 assert type(venv) is spec.vector_backend() and venv.max_episode_steps == spec.horizon
     with make_vector("ant-multigoal", 2, seed=0) as looped:
         assert isinstance(looped, GymLoopVectorEnv)
-    with pytest.raises(ValueError, match=r"stepped in threads only \(ant\)"):
+    with pytest.raises(ValueError, match=r"stepped in threads only \(ant, ant-d4\)"):
         make_vector("maze", 2, threads=1)
 
 

@@ -27,9 +27,10 @@ import os
 import gymnasium as gym
 import numpy as np
 
+from gisd.envs.named_symmetry import NamedGenerator, NamedRepresentations, mirror, named_representations, turn
 from gisd.envs.spec import EnvSpec, lazy_import, register
 from gisd.envs.symmetry import Symmetry
-from gisd.groups import CyclicGroup, Representation, signed_permutation_representation
+from gisd.groups import CyclicGroup, DihedralGroup, Representation, signed_permutation_representation
 
 mujoco = lazy_import("mujoco")  # loaded with the first model: importing gisd.envs stays light
 
@@ -83,49 +84,61 @@ def ant_reset(
     return qpos, qvel
 
 
-def _quarter_turn(model: mujoco.MjModel) -> tuple[tuple[list[int], list[int]], tuple[list[int], list[int]]]:
-    """(perm, signs) of the generator on the state qpos ⊕ qvel and on the actions.
+def quarter_turn() -> NamedGenerator:
+    """The generator in names: the plane turns by 90°, leg k moves onto leg k+1, ankle k with sign s_k s_{k+1}.
 
-    Joints and actuators are found by name, so the index layout (qpos, qvel and actuator order) is the model's.
+    The torso's free joint turns with the plane; each motor follows its joint.
     """
-    nq, nv = model.nq, model.nv
-    perm, signs = list(range(nq + nv)), [1] * (nq + nv)
-    act_perm, act_signs = list(range(model.nu)), [1] * model.nu
-    actuator_of = {int(model.actuator_trnid[a, 0]): a for a in range(model.nu)}
-
-    def move(src: int, dst: int, sign: int = 1) -> None:  # coordinate src goes to dst, times sign
-        perm[src], signs[src] = dst, sign
-
-    def turn_xy(ix: int, iy: int) -> None:  # (x, y) → (-y, x): e_x ↦ e_y, e_y ↦ -e_x
-        move(ix, iy)
-        move(iy, ix, -1)
-
-    turn_xy(0, 1)  # torso position
-    turn_xy(4, 5)  # quaternion vector part (conjugation turns it like a vector)
-    turn_xy(nq + 0, nq + 1)  # linear velocity
-    turn_xy(nq + 3, nq + 4)  # angular velocity (body frame)
+    joints = {}
     for k in range(4):
         nxt = (k + 1) % 4
-        for joint, sign in (("hip", 1), ("ankle", ANKLE_SIGNS[k] * ANKLE_SIGNS[nxt])):
-            src, dst = model.joint(f"{joint}_{k + 1}").id, model.joint(f"{joint}_{nxt + 1}").id
-            move(int(model.jnt_qposadr[src]), int(model.jnt_qposadr[dst]), sign)
-            move(nq + int(model.jnt_dofadr[src]), nq + int(model.jnt_dofadr[dst]), sign)
-            act_perm[actuator_of[src]], act_signs[actuator_of[src]] = actuator_of[dst], sign
-    return (perm, signs), (act_perm, act_signs)
+        joints[f"hip_{k + 1}"] = f"hip_{nxt + 1}"
+        joints[f"ankle_{k + 1}"] = ("-" if ANKLE_SIGNS[k] * ANKLE_SIGNS[nxt] < 0 else "") + f"ankle_{nxt + 1}"
+    return NamedGenerator(turn(90), joints=joints)
+
+
+def mirror_x_axis() -> NamedGenerator:
+    """The mirror y → -y in names: leg 1 ↔ leg 4 and leg 2 ↔ leg 3 (at ±45° and ±135°), each hip reversed (its
+    vertical axis is a pseudovector, which the mirror reverses), each ankle kept (the mirror carries ankle k's
+    axis onto its partner's). With the quarter turn it generates D4, which `gisd find-symmetry --env ant` proves.
+    """
+    joints = {}
+    for k in range(1, 5):
+        partner = 5 - k
+        joints[f"hip_{k}"], joints[f"ankle_{k}"] = f"-hip_{partner}", f"ankle_{partner}"
+    return NamedGenerator(mirror(0), joints=joints)
+
+
+def ant_d4_symmetry(model: mujoco.MjModel | None = None) -> Symmetry:
+    """The Ant's D4 symmetry: the C4 of `ant_symmetry` (the same r) and the mirror s = `mirror_x_axis()`."""
+    d4 = DihedralGroup(4)
+    gens = [quarter_turn(), mirror_x_axis()]
+    reps = named_representations(model or load_ant_model(), d4, gens, name="ant_d4")
+    return Symmetry(
+        d4,
+        action_rep=reps.action,
+        state_rep=reps.state,
+        obs_rep=reps.state,
+        skill_irreps="rot1",  # D4's 2-D irrep: (x, y) itself
+        xy_rep=Representation.from_generators(d4, [g.plane for g in gens], name="xy"),
+        obs_groups=ANT_OBS_GROUPS,
+        state_groups=ANT_OBS_GROUPS,
+    )
+
+
+def ant_representations(model: mujoco.MjModel | None = None) -> NamedRepresentations:
+    """C4 on the state qpos ⊕ qvel (29-d, also the observation) and on the 8 actions, read off the model by name."""
+    return named_representations(model or load_ant_model(), CyclicGroup(4), [quarter_turn()], name="ant")
 
 
 def ant_state_representation(model: mujoco.MjModel | None = None) -> Representation:
     """C4 on the state qpos ⊕ qvel (29-d), which is also the observation."""
-    model = model or load_ant_model()
-    state, _ = _quarter_turn(model)
-    return signed_permutation_representation(CyclicGroup(4), [state], name="ant_state")
+    return ant_representations(model).state
 
 
 def ant_action_representation(model: mujoco.MjModel | None = None) -> Representation:
     """C4 on the 8 actions, in the actuator order of ant.xml (hip_4, ankle_4, hip_1, ankle_1, …)."""
-    model = model or load_ant_model()
-    _, action = _quarter_turn(model)
-    return signed_permutation_representation(CyclicGroup(4), [action], name="ant_action")
+    return ant_representations(model).action
 
 
 def xy_representation() -> Representation:
@@ -135,11 +148,11 @@ def xy_representation() -> Representation:
 
 def ant_symmetry(model: mujoco.MjModel | None = None) -> Symmetry:
     """The C4 symmetry of the Ant: state and observation share one representation."""
-    model = model or load_ant_model()
-    state_rep = ant_state_representation(model)
+    reps = ant_representations(model)
+    state_rep = reps.state
     return Symmetry(
         CyclicGroup(4),
-        action_rep=ant_action_representation(model),
+        action_rep=reps.action,
         state_rep=state_rep,
         obs_rep=state_rep,
         skill_irreps="rot1",
@@ -240,21 +253,40 @@ class AntEnv(gym.Env):
         mujoco.mj_forward(self.model, self.data)
 
 
-register(
-    EnvSpec(
-        name="ant",
-        id="gisd/Ant-v0",
-        entry_point="gisd.envs.ant:AntEnv",
+class AntD4Env(AntEnv):
+    """The same Ant declaring its whole symmetry group D4 (quarter turns and mirrors) instead of C4."""
+
+    def _default_symmetry(self) -> Symmetry:
+        return ant_d4_symmetry(self.model)
+
+
+def _ant_spec(name: str, id: str, entry_point: str, **more) -> EnvSpec:
+    """The Ant's spec under one declared group: the same presets, batches and coverage region."""
+    return EnvSpec(
+        name=name,
+        id=id,
+        entry_point=entry_point,
         horizon=EPISODE_STEPS,
         preset=dict(num_envs=8, grad_steps=50, steps=10_000_000, eval_every=10, checkpoint_every=10),
         metra=dict(normalize_obs="preset"),
         # METRA's code normalises Ant observations; GISD does the same with the orbit average of those statistics,
         # which keeps it exactly equivariant (docs/results/ant/README.md has the evidence and its limits)
         gisd=dict(policy="partial", irreps="rot1", normalize_obs="orbit"),
-        more_presets={"gisd-paper": dict(algo="gisd", policy="partial", irreps="rot1")},
         vector="gisd.envs.vector:AntVectorEnv",
         vector_threads=True,
         coverage_region=AntEnv.coverage_region,
+        **more,
+    )
+
+
+register(
+    _ant_spec(
+        "ant",
+        "gisd/Ant-v0",
+        "gisd.envs.ant:AntEnv",
+        more_presets={"gisd-paper": dict(algo="gisd", policy="partial", irreps="rot1")},
         tasks=("ant-multigoal",),
     )
 )
+# The Ant under D4 (GISD's skills in D4's 2-D irrep rot1) under its own name, so that the C4 presets stay as they are
+register(_ant_spec("ant-d4", "gisd/AntD4-v0", "gisd.envs.ant:AntD4Env"))
