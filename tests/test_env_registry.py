@@ -112,7 +112,7 @@ def test_the_presets_are_built_from_the_specs():
     assert PRESETS["ant-gisd-paper"] == {k: v for k, v in PRESETS["ant-gisd"].items() if k != "normalize_obs"}
     assert PRESETS["ant-gisd"]["normalize_obs"] == "orbit" and PRESETS["ant-gisd"]["policy"] == "partial"
     arena, maze = PRESETS["arena-gisd"], PRESETS["maze-metra"]
-    assert arena["hidden"] == (128, 128) and arena["irreps"] == "rot1" and arena["init"] == "torch"
+    assert arena["hidden"] == (128, 128) and arena["irreps"] == "rot1" and "init" not in arena  # METRA's
     assert maze["hidden"] == (128, 128) and maze["steps"] == maze["buffer_size"] == 300_000 and maze["algo"] == "metra"
     assert PRESETS["quadruped-state-gisd"]["threads"] == 1
     with_preset = [s.name for s in SPECS.values() if s.preset is not None]

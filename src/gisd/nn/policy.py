@@ -22,7 +22,17 @@ from gisd.nn.mlp import Hidden, equivariant_trunk
 _LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)
 
 
-TANH_CORRECTIONS = ("metra", "exact")
+def _clipped_log_det(u: torch.Tensor) -> torch.Tensor:
+    a = torch.tanh(u.float())
+    return torch.log((1.0 - a * a).clamp(0.0, 1.0) + 1e-6).to(u.dtype)
+
+
+def _exact_log_det(u: torch.Tensor) -> torch.Tensor:
+    return 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))
+
+
+_LOG_DETS = {"metra": _clipped_log_det, "exact": _exact_log_det}
+TANH_CORRECTIONS = tuple(_LOG_DETS)
 """How log|det ∂tanh(u)/∂u| = Σ log(1 − tanh(u)²) enters log π(a): `metra`, log(clip(1 − a², 0, 1) + 1e-6) on
 a = tanh(u) in float32 (garage's tanh_normal.py, METRA's code), which caps each dimension's correction at
 log 1e-6 ≈ −13.8 where the action saturates; or `exact`, 2 (log 2 − u − softplus(−2u)), which agrees with it
@@ -31,12 +41,9 @@ below |u| ≈ 5 and keeps growing beyond. Both are even in u, so both commute wi
 
 def tanh_log_det(u: torch.Tensor, correction: str = "metra") -> torch.Tensor:
     """log(1 − tanh(u)²) per coordinate, as `correction` (one of `TANH_CORRECTIONS`) computes it."""
-    if correction == "exact":
-        return 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))
-    if correction != "metra":
+    if correction not in _LOG_DETS:
         raise ValueError(f"unknown tanh correction {correction!r}; valid: {', '.join(TANH_CORRECTIONS)}")
-    a = torch.tanh(u.float())
-    return torch.log((1.0 - a * a).clamp(0.0, 1.0) + 1e-6).to(u.dtype)
+    return _LOG_DETS[correction](u)
 
 
 def _tanh_gaussian_log_prob_of_u(
