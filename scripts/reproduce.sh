@@ -5,4 +5,5 @@
 #   bash scripts/reproduce.sh --update   regenerate the committed result with the installed code
 set -euo pipefail
 cd "$(dirname "$0")/.."
-exec python scripts/reproduce.py "$@"
+. scripts/python.sh
+exec "$python" scripts/reproduce.py "$@"
