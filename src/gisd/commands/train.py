@@ -63,7 +63,33 @@ def register(sub) -> None:
         help="override any config field, typed (e.g. hidden=256,256 lr=3e-4 eval_every=5)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_tracking_options(p)
     p.set_defaults(handler=run)
+
+
+def add_tracking_options(p) -> None:
+    from gisd.runs.trackers import BACKENDS
+
+    p.add_argument(
+        "--track",
+        choices=BACKENDS,
+        help="also log the metrics and skill plots to this tracker (wandb: Weights & Biases, the wandb extra; "
+        "WANDB_MODE=offline keeps them in RUN/wandb)",
+    )
+    p.add_argument("--project", help="the tracker's project (default gisd, or the resumed run's)")
+    p.add_argument("--entity", help="the tracker's entity, a user or team (default the tracker's own)")
+
+
+def check_tracking_options(args) -> None:
+    """--project and --entity belong to --track; the tracker's package is there before a run starts."""
+    from gisd.runs.trackers import import_backend
+
+    if args.track is None:
+        given = [f"--{k}" for k in ("project", "entity") if getattr(args, k) is not None]
+        if given:
+            raise UserError(f"{' and '.join(given)}: an option of --track")
+        return
+    import_backend(args.track)
 
 
 def _folder(text: str) -> Path:
@@ -92,8 +118,10 @@ def resolve_config(args, saved: Path | None = None):
 
 def run(args) -> int:
     from gisd.agents.skill_discovery import NonFiniteError
+    from gisd.runs.trackers import tracking
     from gisd.training.trainer import STOP_EXIT_CODES, Trainer
 
+    check_tracking_options(args)
     if getattr(args, "seeds", None):
         return run_seeds(args)
     cfg, out = resolve_config(args)
@@ -114,7 +142,8 @@ def run(args) -> int:
         flush=True,
     )
     try:
-        last = trainer.train()
+        with tracking(args.track, out, args.project, args.entity):
+            last = trainer.train()
     except NonFiniteError as exc:
         from gisd.runs.checkpoint import checkpoint_paths
 
@@ -141,6 +170,9 @@ def run(args) -> int:
 
 def run_seeds(args) -> int:
     """`gisd train --seeds …`: the seeds of one configuration in one process (`gisd.training.seed_batch`)."""
+    from contextlib import ExitStack
+
+    from gisd.runs.trackers import tracking
     from gisd.training.seed_batch import SeedBatch
     from gisd.training.trainer import STOP_EXIT_CODES
 
@@ -162,7 +194,10 @@ def run_seeds(args) -> int:
         flush=True,
     )
     try:
-        last = batch.train()
+        with ExitStack() as stack:
+            for r in batch.runs:  # one tracked run per seed, grouped by the batch's folder
+                stack.enter_context(tracking(args.track, r.out, args.project, args.entity, group=root.name))
+            last = batch.train()
     finally:
         batch.close()
     if batch.stopped_by:

@@ -1,4 +1,5 @@
-"""A run's metrics: metrics.csv, one row per epoch, and the same numbers as TensorBoard scalars (tb/).
+"""A run's metrics: metrics.csv, one row per epoch, and the same numbers as TensorBoard scalars (tb/) and, with
+`--track`, a tracker's (`gisd.runs.trackers`).
 
 Each row is on disk (fsync) before the checkpoint that counts it. A resumed run drops the rows written after
 its checkpoint (`MetricsLog.truncate_after`) and the TensorBoard events past it (`event_writer`'s purge), so
@@ -14,6 +15,7 @@ from contextlib import contextmanager, suppress
 from pathlib import Path
 
 from gisd.errors import UserError
+from gisd.runs import trackers
 from gisd.runs.checkpoint import atomic_write_text, writing
 
 
@@ -102,9 +104,16 @@ def event_writer(out: Path, resumed_at: int | None):
         writer.close()
 
 
+def scalars(row: dict) -> dict:
+    """The numbers of a metrics row that are logged as scalars (the counters are their x axes)."""
+    return {k: v for k, v in row.items() if isinstance(v, (int, float)) and k not in ("epoch", "env_steps")}
+
+
 def log_scalars(writer, out: Path, row: dict) -> None:
-    """The numbers of a metrics row in TensorBoard, at the row's env step."""
+    """The numbers of a metrics row in TensorBoard, at the row's env step, and to the run's tracker if one is
+    open (`gisd.runs.trackers`: --track)."""
+    numbers = scalars(row)
     with writing(out / "tb"):
-        for k, v in row.items():
-            if isinstance(v, (int, float)) and k not in ("epoch", "env_steps"):
-                writer.add_scalar(k, v, row["env_steps"])
+        for k, v in numbers.items():
+            writer.add_scalar(k, v, row["env_steps"])
+    trackers.log_row(out, row["env_steps"], numbers)
