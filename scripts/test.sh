@@ -13,5 +13,6 @@ bash scripts/setup.sh test,ray,wandb,video,docs,packaging
 python="${VENV:-.venv}/bin/python"
 "$python" -m ruff format --check src tests benchmarks scripts examples
 "$python" -m ruff check src tests benchmarks scripts examples
+NO_MKDOCS_2_WARNING=1 "$python" -m mkdocs build --strict --quiet
 bash scripts/check-package.sh
 exec "$python" -m pytest -q -n auto --maxprocesses 4 "$@"

@@ -18,16 +18,28 @@ def register(sub) -> None:
         "the sphere) and write skills.png, phi.png and eval.json into RUN/eval/.",
     )
     p.add_argument("run", type=Path, metavar="RUN", help="run folder (config.json and ckpt_<epoch>.pt)")
-    p.add_argument("--skills", type=_positive_int, default=48, help="trajectories, one skill each (METRA: 48)")
+    p.add_argument(
+        "--skills",
+        type=_positive_int,
+        help="trajectories, one skill each (default 48, METRA's); with --render the video's tiles (default 9)",
+    )
     p.add_argument("--seed", type=_seed, help="evaluation seed (default: the run's, as the trainer evaluates)")
     p.add_argument("--env", help="evaluate in another environment with the same spaces (default: the run's)")
     p.add_argument("--json", action="store_true", help="print eval.json instead of a summary")
     p.add_argument("--video", action="store_true", help="also write video.gif of the (x, y) trajectories")
     p.add_argument(
+        "--render",
+        action="store_true",
+        help="instead, render the robot itself: skills.mp4 and skills.gif, a labelled grid of skills spread over "
+        "the skill space (MuJoCo's renderer, headless; a point mass's 2-D picture), and render.json",
+    )
+    p.add_argument("--size", type=_positive_int, default=256, help="pixels of each --render tile (default 256)")
+    p.add_argument(
         "--orbit",
         action="store_true",
         help="also measure skill orbit consistency, rollouts of (g·s₀, g·z) against g·(rollout of "
-        "(s₀, z)), and the asymmetry of the skill set, its trajectories against their image under g",
+        "(s₀, z)), and the asymmetry of the skill set, its trajectories against their image under g; with "
+        "--render (GISD), render one skill z and its images g·z side by side",
     )
     p.add_argument("--horizon", type=_positive_int, help="steps compared by --orbit (default: the whole episode)")
     p.add_argument("--orbit-skills", type=_positive_int, default=8, help="skills compared by --orbit")
@@ -41,9 +53,13 @@ def run(args) -> int:
 
     if args.horizon is not None and not args.orbit:
         raise UserError("--horizon is an option of --orbit")
+    if args.render:
+        return render(args)
+    if args.size != 256:
+        raise UserError("--size is an option of --render")
     result = evaluate_run(
         args.run,
-        skills=args.skills,
+        skills=48 if args.skills is None else args.skills,
         seed=args.seed,
         env_name=args.env,
         video=args.video,
@@ -57,6 +73,29 @@ def run(args) -> int:
         print(json.dumps(result, indent=1))
         return 0
     print(summary(result))
+    return 0
+
+
+def render(args) -> int:
+    from gisd.evaluation.render import DEFAULT_SKILLS, render_skills
+
+    if args.video or args.horizon is not None:
+        raise UserError("--render makes its own video; --video and --horizon belong to the evaluation without it")
+    if args.orbit and args.skills is not None:
+        raise UserError("--render --orbit renders one skill and its images g·z; --skills does not apply")
+    given = {k: getattr(args, k) for k in ("size", "orbit", "seed", "device")}
+    skills = DEFAULT_SKILLS if args.skills is None else args.skills
+    result = render_skills(args.run, skills=skills, env_name=args.env, out_dir=args.out, **given)
+    if args.json:
+        print(json.dumps(result, indent=1))
+        return 0
+    what = "one skill and its images g·z" if args.orbit else f"{len(result['skills'])} skills"
+    print(
+        f"{args.run}: {what} on {result['env']}, {result['frames']} frames of {result['size']} px tiles rendered "
+        f"in {result['seconds']:g} s; files in {result['out']}: {', '.join(result['files'].values())}"
+    )
+    if "note" in result:
+        print(f"note: {result['note']}")
     return 0
 
 

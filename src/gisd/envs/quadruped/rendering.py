@@ -47,7 +47,7 @@ if "MUJOCO_GL" not in os.environ:
         os.environ["MUJOCO_GL"] = _backend
 
 
-def _gl_context_class():
+def gl_context_class():
     """The GLContext class for the headless backend (PyOpenGL's platform, once chosen, wins)."""
     backend = (os.environ.get("PYOPENGL_PLATFORM") or os.environ.get("MUJOCO_GL") or "").lower()
     if backend == "egl":
@@ -68,7 +68,7 @@ class MirrorCamera:
 
     def __init__(self, model: mujoco.MjModel, size: int = IMAGE_SIZE, camera: str = CAMERA):
         full = size * SUPERSAMPLE
-        self._gl = _gl_context_class()(full, full)
+        self._gl = gl_context_class()(full, full)
         self._gl.make_current()
         self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
@@ -82,7 +82,7 @@ class MirrorCamera:
         self._model = model
         self.size = size
         # Free the GL context at close(), garbage collection or exit, before the GL bindings unload.
-        self._free = weakref.finalize(self, _free_gl, self._gl, self._context)
+        self._free = weakref.finalize(self, free_gl, self._gl, self._context)
 
     def render(self, data: mujoco.MjData) -> np.ndarray:
         self._gl.make_current()
@@ -101,7 +101,7 @@ class MirrorCamera:
         self._free()
 
 
-def _free_gl(gl, context: mujoco.MjrContext) -> None:
+def free_gl(gl, context: mujoco.MjrContext) -> None:
     egl = sys.modules.get("mujoco.egl")
     if egl is not None and isinstance(gl, egl.GLContext) and egl.EGL_DISPLAY is None:
         return  # MuJoCo terminated its EGL display at exit, and every context with it
