@@ -148,3 +148,19 @@ def test_each_seed_of_a_seed_batch_is_its_own_wandb_run_in_the_batchs_group(cli,
         assert [r["_step"] for r in logged(out / f"seed{seed}")[1]] == [
             int(r["env_steps"]) for r in metrics(out / f"seed{seed}")
         ]
+
+
+@pytest.mark.slow  # W&B's service starts, a run trains and renders: 5-20 s on 2 loaded cores
+def test_the_render_video_goes_to_the_runs_wandb_run_at_its_last_step(cli, tmp_path):
+    out = tmp_path / "run"
+    assert cli(["train", *TINY, "--steps", "800", "--out", str(out), "--track", "wandb"])[0] == 0
+    rc, _, err = cli(["eval", str(out), "--render", "--skills", "2", "--size", "32", "--track", "wandb"])
+    assert rc == 0, err
+    ids, rows = logged(out)
+    assert len(ids) == 1  # the run's own W&B run, continued
+    assert [r["_step"] for r in rows if r.get("skills_video/_type") == "video-file"] == [800]
+
+
+def test_track_on_eval_belongs_to_render(cli, tmp_path):
+    rc, _, err = cli(["eval", str(tmp_path), "--track", "wandb"])
+    assert rc == 2 and err.strip() == "gisd eval: error: --track is an option of --render"

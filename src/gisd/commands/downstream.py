@@ -11,7 +11,7 @@ from pathlib import Path
 
 from gisd.commands.argtypes import positive_int as _positive_int
 from gisd.commands.argtypes import seed as _seed
-from gisd.commands.train import parse_override
+from gisd.commands.train import add_tracking_options, check_tracking_options, parse_override
 from gisd.errors import UserError
 
 QUADRANT_CHOICES = {"all": 0, "one": 1, "1": 1, "2": 2, "3": 3, "4": 4}
@@ -88,6 +88,7 @@ def add_training_options(p) -> None:
         help="override any downstream config field (e.g. hidden=512,512 lr=1e-4 num_envs=4 checkpoint_every=5)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_tracking_options(p)
 
 
 def resolve_config(args):
@@ -122,7 +123,9 @@ def run(args) -> int:
 
     from gisd.downstream.run import Downstream
     from gisd.runs.loop import STOP_EXIT_CODES
+    from gisd.runs.trackers import tracking
 
+    check_tracking_options(args)
     cfg = resolve_config(args)
     torch.set_num_threads(cfg.torch_threads)
     ds = Downstream(cfg, args.out, resume=args.resume)
@@ -130,7 +133,8 @@ def run(args) -> int:
         if args.fourier_figure and ds.skills.space is None:
             raise UserError(f"--fourier-figure needs GISD skills; {args.run} is a {ds.skills.config.algo} run")
         print_start(args, ds)
-        last = ds.train()
+        with tracking(args.track, args.out, args.project, args.entity):
+            last = ds.train()
         if ds.stopped_by:
             print(
                 f"stopped by {ds.stopped_by} at epoch {ds.epoch}, checkpoint written; continue with --resume",

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from gisd.commands.argtypes import positive_int as _positive_int
 from gisd.commands.argtypes import seed as _seed
+from gisd.commands.train import add_tracking_options, check_tracking_options
 from gisd.errors import UserError
 
 
@@ -34,6 +35,7 @@ def register(sub) -> None:
         "the skill space (MuJoCo's renderer, headless; a point mass's 2-D picture), and render.json",
     )
     p.add_argument("--size", type=_positive_int, default=256, help="pixels of each --render tile (default 256)")
+    add_tracking_options(p, "also log the --render video to this tracker, in the run's tracked run where it has one")
     p.add_argument(
         "--orbit",
         action="store_true",
@@ -53,10 +55,11 @@ def run(args) -> int:
 
     if args.horizon is not None and not args.orbit:
         raise UserError("--horizon is an option of --orbit")
+    check_tracking_options(args)
     if args.render:
         return render(args)
-    if args.size != 256:
-        raise UserError("--size is an option of --render")
+    if args.size != 256 or args.track is not None:
+        raise UserError(f"{'--size' if args.size != 256 else '--track'} is an option of --render")
     result = evaluate_run(
         args.run,
         skills=48 if args.skills is None else args.skills,
@@ -86,6 +89,12 @@ def render(args) -> int:
     given = {k: getattr(args, k) for k in ("size", "orbit", "seed", "device")}
     skills = DEFAULT_SKILLS if args.skills is None else args.skills
     result = render_skills(args.run, skills=skills, env_name=args.env, out_dir=args.out, **given)
+    if args.track is not None:
+        from gisd.runs.trackers import tracking
+
+        video = result["files"].get("video", result["files"]["gif"])
+        with tracking(args.track, args.run, args.project, args.entity) as tracked:
+            tracked.log_media("skills_video", Path(result["out"]) / video)
     if args.json:
         print(json.dumps(result, indent=1))
         return 0

@@ -67,14 +67,13 @@ def register(sub) -> None:
     p.set_defaults(handler=run)
 
 
-def add_tracking_options(p) -> None:
+def add_tracking_options(p, what: str = "also log the metrics and figures to this tracker") -> None:
     from gisd.runs.trackers import BACKENDS
 
     p.add_argument(
         "--track",
         choices=BACKENDS,
-        help="also log the metrics and skill plots to this tracker (wandb: Weights & Biases, the wandb extra; "
-        "WANDB_MODE=offline keeps them in RUN/wandb)",
+        help=f"{what} (wandb: Weights & Biases, the wandb extra; WANDB_MODE=offline keeps it in RUN/wandb)",
     )
     p.add_argument("--project", help="the tracker's project (default gisd, or the resumed run's)")
     p.add_argument("--entity", help="the tracker's entity, a user or team (default the tracker's own)")

@@ -28,8 +28,8 @@ BACKENDS = ("wandb",)
 """What `--track` takes."""
 STATE_FILE = "tracker.json"
 """In the run folder: the backend, the tracked run's id, project and entity, the last env step and figures logged."""
-FIGURES = ("skills.png",)
-"""The run folder's figures logged as media each time a run redraws them."""
+FIGURES = ("skills.png", "returns.png")
+"""The run folder's figures logged as media each time a run redraws them (the skill plot; downstream's returns)."""
 DEFAULT_PROJECT = "gisd"
 
 
@@ -134,6 +134,10 @@ class FolderTracking:
                 self.figures[name] = stamp
         self.step = step
         self._save()
+
+    def log_media(self, name: str, path: Path) -> None:
+        """A file made after the run (`gisd eval --render`'s video), at the last env step the run logged."""
+        self.tracker.log_media(max(self.step, 0), name, Path(path))
 
 
 _ACTIVE: dict[Path, FolderTracking] = {}
