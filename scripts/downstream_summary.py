@@ -1,6 +1,6 @@
 """A Markdown summary of downstream runs (folders holding transfer.json), seeds side by side.
 
-    python scripts/downstream_summary.py docs/results/downstream-maze-goal > docs/results/downstream-maze-goal/summary.md
+    .venv/bin/python scripts/downstream_summary.py docs/results/downstream-maze-goal > docs/results/downstream-maze-goal/summary.md
 
 Per run: the deterministic high-level policy's mean return over the 64 transfer episodes of every quadrant,
 beside the random-skill and stand-still references on the same episodes, with transfer.json's permutation

@@ -1,7 +1,7 @@
 """Fingerprints of short arena runs: a hash of every parameter and optimiser tensor after training, and of
 the metrics each epoch logged (wall-clock columns left out).
 
-    PYTHONPATH=<a checkout>/src python scripts/param_hashes.py OUT_DIR
+    PYTHONPATH=<a checkout>/src .venv/bin/python scripts/param_hashes.py OUT_DIR
 
 Run it on two commits (one torch thread, the same machine) and compare the printed lines: equal lines mean
 the code changes left training bit for bit as it was. Each run trains 3 epochs of the arena preset

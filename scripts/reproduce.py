@@ -1,7 +1,7 @@
 """Re-run the committed short result in docs/results/reproduce/ and check that it is bit-identical.
 
-    python scripts/reproduce.py            # retrain into a temporary folder and compare: exit 0 "bit-identical", else 1
-    python scripts/reproduce.py --update   # regenerate the committed result for this CPU with the installed code
+    .venv/bin/python scripts/reproduce.py            # retrain into a temporary folder and compare: exit 0 "bit-identical", else 1
+    .venv/bin/python scripts/reproduce.py --update   # regenerate the committed result for this CPU with the installed code
 
 The run is `COMMAND` (a 4,800-step GISD run on the arena, evaluated every epoch), on the CPU with one
 thread, so that float summation order is fixed. Its metrics.csv is compared with the committed one cell by
