@@ -164,3 +164,13 @@ def test_the_render_video_goes_to_the_runs_wandb_run_at_its_last_step(cli, tmp_p
 def test_track_on_eval_belongs_to_render(cli, tmp_path):
     rc, _, err = cli(["eval", str(tmp_path), "--track", "wandb"])
     assert rc == 2 and err.strip() == "gisd eval: error: --track is an option of --render"
+
+
+def test_a_wandb_that_refuses_to_start_is_one_line_and_exit_2(cli, tmp_path, monkeypatch):
+    def refuse(**kwargs):
+        raise wandb.errors.UsageError("No API key configured. Use `wandb login` to log in.")
+
+    monkeypatch.setattr(wandb, "init", refuse)
+    rc, _, err = cli(["train", *TINY, "--steps", "800", "--out", str(tmp_path / "r"), "--track", "wandb"])
+    assert rc == 2 and len(err.strip().splitlines()) == 1
+    assert "--track wandb: No API key configured" in err and "WANDB_MODE=offline" in err

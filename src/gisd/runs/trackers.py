@@ -53,7 +53,14 @@ class WandbTracker(Tracker):
 
     def __init__(self, out: Path, config: dict, project: str, entity: str | None, run_id: str | None, group=None):
         self.wandb = import_backend("wandb")
-        self.run = self.wandb.init(
+        try:
+            self.run = self._init(out, config, project, entity, run_id, group)
+        except self.wandb.errors.Error as exc:  # no API key, no network, a project one may not write to
+            raise UserError(f"--track wandb: {' '.join(str(exc).split())} (WANDB_MODE=offline needs neither)") from None
+        self.id = self.run.id
+
+    def _init(self, out: Path, config: dict, project: str, entity: str | None, run_id: str | None, group):
+        return self.wandb.init(
             project=project,
             entity=entity,
             id=run_id,
@@ -64,7 +71,6 @@ class WandbTracker(Tracker):
             config=config,
             reinit="create_new",  # the seeds of a seed batch are runs side by side in one process
         )
-        self.id = self.run.id
 
     def log_scalars(self, step: int, scalars: dict[str, float]) -> None:
         self.run.log(scalars, step=step)
