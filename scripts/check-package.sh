@@ -6,6 +6,7 @@
 #   bash scripts/check-package.sh            needs .venv with the packaging extra (scripts/test.sh installs it)
 # torch==2.13.0 is named so that pip takes the CPU build, as scripts/setup.sh does, not the default CUDA wheel.
 set -euo pipefail
+unset PYTHONPATH  # a path into a checkout would let the fresh venv import gisd (or pip find it) without the wheel
 cd "$(dirname "$0")/.."
 . scripts/python.sh
 work="$(mktemp -d)"

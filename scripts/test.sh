@@ -3,7 +3,7 @@
 # for headless rendering, then gisd with its test, Ray, W&B, video, docs and packaging extras in the project's
 # venv (scripts/setup.sh: .venv, created or reused), then ruff's format and lint checks, the documentation
 # site's strict build (into site/), the package check (scripts/check-package.sh: the wheel built, installed and
-# run outside the checkout, about 1.5 minutes on 2 cores) and pytest (one worker per core, up to 4:
+# run outside the checkout, 1.5-2.5 minutes on 2 cores) and pytest (one worker per core, up to 4:
 # pytest-xdist), all from that venv.
 #   CPU machines: torch==2.13.0 is the CPU build. For a CUDA machine see the README (Install).
 set -euo pipefail
