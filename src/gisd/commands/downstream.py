@@ -133,20 +133,22 @@ def run(args) -> int:
         if args.fourier_figure and ds.skills.space is None:
             raise UserError(f"--fourier-figure needs GISD skills; {args.run} is a {ds.skills.config.algo} run")
         print_start(args, ds)
-        with tracking(args.track, args.out, args.project, args.entity):
+        with tracking(args.track, args.out, args.project, args.entity) as tracked:
             last = ds.train()
-        if ds.stopped_by:
+            if ds.stopped_by:
+                print(
+                    f"stopped by {ds.stopped_by} at epoch {ds.epoch}, checkpoint written; continue with --resume",
+                    flush=True,
+                )
+                return STOP_EXIT_CODES.get(ds.stopped_by, 1)
             print(
-                f"stopped by {ds.stopped_by} at epoch {ds.epoch}, checkpoint written; continue with --resume",
+                f"done: {ds.env_steps:,} env steps, return {last.get('return', float('nan')):.1f} (last epoch), "
+                f"deterministic {last.get('eval_return', float('nan')):.1f}; metrics {args.out / 'metrics.csv'}",
                 flush=True,
             )
-            return STOP_EXIT_CODES.get(ds.stopped_by, 1)
-        print(
-            f"done: {ds.env_steps:,} env steps, return {last.get('return', float('nan')):.1f} (last epoch), "
-            f"deterministic {last.get('eval_return', float('nan')):.1f}; metrics {args.out / 'metrics.csv'}",
-            flush=True,
-        )
-        print_transfer(args, ds)
+            print_transfer(args, ds)
+            if tracked is not None:  # the returns figure is drawn once, after training
+                tracked.log_media("returns", args.out / "returns.png")
     finally:
         ds.close()
     return 0

@@ -28,8 +28,8 @@ BACKENDS = ("wandb",)
 """What `--track` takes."""
 STATE_FILE = "tracker.json"
 """In the run folder: the backend, the tracked run's id, project and entity, the last env step and figures logged."""
-FIGURES = ("skills.png", "returns.png")
-"""The run folder's figures logged as media each time a run redraws them (the skill plot; downstream's returns)."""
+FIGURES = ("skills.png",)
+"""The run folder's figures logged as media each time a run redraws them."""
 DEFAULT_PROJECT = "gisd"
 
 
