@@ -7,7 +7,7 @@
   over GISD's skills and over METRA's, and an exact permutation test between the two (gisd.evaluation.statistics,
   924 splits, floor 2/924). The half turn was picked out because summary.md showed it; the test is post hoc.
 
-    python docs/results/downstream-maze-goal/half_turn.py docs/results/downstream-maze-goal \
+    .venv/bin/python docs/results/downstream-maze-goal/half_turn.py docs/results/downstream-maze-goal \
         > docs/results/downstream-maze-goal/half-turn.txt
 """
 
