@@ -4,7 +4,7 @@
 
 Prints, all measured in this one run (ratios, since machines are noisy):
 
-  * whole arena runs (collection, updates, evaluation): S seeds as one `SeedBatch` against S single runs in
+  * whole arena runs (collection, updates, evaluation): S seeds as one run (`Trainer(seeds=…)`) against S single runs in
     sequence, S = 4 and 8, for METRA and GISD (Equivariant SAC): the time ratio (targets: ≤ 0.5× at 4, ≤ 0.35× at 8);
   * the update step alone at the arena's width and at METRA's Ant width (2×1024): S seeds batched against S
     single updates;
@@ -36,7 +36,6 @@ from gisd.agents.methods import build_agent
 from gisd.agents.seeds import stack_agents
 from gisd.envs import make, symmetry_of
 from gisd.training.config import preset
-from gisd.training.seed_batch import SeedBatch
 from gisd.training.trainer import Trainer
 
 DEVICE = torch.device("cpu")
@@ -94,23 +93,17 @@ def update_ratio(name: str, S: int, repeats: int, **changes) -> tuple[float, flo
 
 
 def run_ratio(name: str, S: int, steps: int, threads: int) -> tuple[float, float]:
-    """(seconds for S single runs in sequence, seconds for the same S seeds as one SeedBatch)."""
+    """(seconds for S single runs in sequence, seconds for the same S seeds as one run)."""
     cfg = preset(name).override(steps=steps, eval_every=5, threads=threads, progress=False, checkpoint_every=1000)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         for s in range(S):
-            t = Trainer(cfg.override(seed=s), Path(tmp) / f"single{s}")
-            try:
-                t.train()
-            finally:
-                t.close()
+            with Trainer(cfg.override(seed=s), Path(tmp) / f"single{s}") as t:
+                t.run()
         sequential = time.perf_counter() - t0
         t0 = time.perf_counter()
-        b = SeedBatch(cfg, list(range(S)), Path(tmp) / "batch")
-        try:
-            b.train()
-        finally:
-            b.close()
+        with Trainer(cfg, Path(tmp) / "batch", seeds=list(range(S))) as b:
+            b.run()
         return sequential, time.perf_counter() - t0
 
 

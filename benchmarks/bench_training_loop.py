@@ -63,21 +63,27 @@ def make_trainer(name: str, out: Path, **over) -> Trainer:
     return Trainer(cfg, out)
 
 
+def one_batch(trainer: Trainer) -> dict:
+    """A batch of the run's single seed, as its agent's update takes it."""
+    (r,) = trainer.records
+    return {k: trainer.learner.agent._tensor(v) for k, v in r.buffer.sample(trainer.cfg.batch_size, r.rng).items()}
+
+
 def time_updates(trainer: Trainer, n: int) -> float:
-    batch = {k: trainer.agent._tensor(v) for k, v in trainer.buffer.sample(trainer.cfg.batch_size, trainer.rng).items()}
-    trainer.agent.update(batch)
+    batch = one_batch(trainer)
+    trainer.learner.agent.update(batch)
     sync()
     t0 = time.perf_counter()
     for _ in range(n):
-        trainer.agent.update(batch)
+        trainer.learner.agent.update(batch)
     sync()
     return (time.perf_counter() - t0) / n
 
 
 def update_flops(trainer: Trainer) -> int:
-    batch = {k: trainer.agent._tensor(v) for k, v in trainer.buffer.sample(trainer.cfg.batch_size, trainer.rng).items()}
+    batch = one_batch(trainer)
     with FlopCounterMode(display=False) as counter:
-        trainer.agent.update(batch)
+        trainer.learner.agent.update(batch)
     return counter.get_total_flops()
 
 
@@ -123,9 +129,9 @@ def matmul_rate(dtype, m: int, k: int, n: int, seconds: float = 1.0) -> float:
 
 def full_loop_epoch(trainer: Trainer) -> tuple[float, float]:
     t0 = time.perf_counter()
-    trainer.collect_epoch()
+    trainer.collect(trainer.records)
     t1 = time.perf_counter()
-    trainer.update_epoch()  # (ends with a host read of the epoch's losses: synchronised)
+    trainer.update(trainer.records)  # (ends with a host read of the epoch's losses: synchronised)
     return t1 - t0, time.perf_counter() - t1
 
 
@@ -149,9 +155,9 @@ def main() -> None:
             prec: make_trainer("ant-metra", Path(tmp) / f"metra-{prec}", precision=prec) for prec in ("fp32", "bf16")
         }
         for trainer in loops.values():
-            trainer.collect_epoch()  # fill the buffer with one epoch of data
+            trainer.collect(trainer.records)  # fill the buffer with one epoch of data
         metra = loops["fp32"]
-        naive = NaiveMetra(metra.agent, lr=metra.cfg.lr)
+        naive = NaiveMetra(metra.learner.agent, lr=metra.cfg.lr)
         steps = metra.cfg.num_envs * metra.T
 
         # the three loops, interleaved to share the machine's noise
@@ -160,7 +166,7 @@ def main() -> None:
         for _ in range(args.repeats):
             for prec, trainer in loops.items():
                 epoch[prec].append(full_loop_epoch(trainer))
-            naive_runs.append(naive_loop_rate(naive, metra.buffer, metra.cfg.batch_size, steps))
+            naive_runs.append(naive_loop_rate(naive, metra.records[0].buffer, metra.cfg.batch_size, steps))
         full = {
             prec: steps / (np.median([c for c, _ in e]) + np.median([u for _, u in e])) for prec, e in epoch.items()
         }
@@ -182,7 +188,7 @@ def main() -> None:
             agents[("metra", prec)] = loops[prec]
             for policy in ("equivariant", "partial"):
                 trainer = make_trainer("ant-gisd", Path(tmp) / f"{policy}-{prec}", policy=policy, precision=prec)
-                trainer.collect_epoch()
+                trainer.collect(trainer.records)
                 agents[(f"gisd-{policy}", prec)] = trainer
         times = {k: [] for k in agents}
         for _ in range(3):

@@ -66,12 +66,12 @@ class TooLong(BaseException):
 LONG_WORK = {
     # the step-0 evaluation (48 rollouts: seconds on the Quadruped), then the first epoch's collection
     "train": [
-        ("gisd.training.trainer", "Trainer.evaluate_at_start"),
-        ("gisd.training.trainer", "Trainer.collect_epoch"),
+        ("gisd.training.trainer", "Trainer.begin"),
+        ("gisd.training.trainer", "Trainer.collect"),
     ],
     "eval": [("gisd.evaluation.evaluate", "rollout_skills")],
     "report": [("gisd.evaluation.evaluate", "rollout_skills")],
-    "downstream": [("gisd.downstream.run", "Downstream.collect_epoch")],
+    "downstream": [("gisd.downstream.run", "Downstream.collect")],
     "sweep": [("gisd.sweep", "run_sweep")],
     "check-symmetry": [("gisd.envs.checker", "check_symmetry")],  # run for real when small, see `bounded`
     "baseline": [("gisd.evaluation.baselines", "rollout")],
@@ -126,9 +126,8 @@ def folders(tmp_path_factory):
     ant = preset("ant-gisd").override(
         steps=200, num_envs=1, hidden=(16, 16), partial_free_hidden=(8,), buffer_size=400, device="cpu", progress=False
     )
-    trainer = Trainer(ant, ant_run)
-    trainer.save_checkpoint()
-    trainer.close()
+    with Trainer(ant, ant_run) as trainer:
+        trainer.save_checkpoint(trainer.records[0])
     (root / "empty").mkdir()
     (root / "a-file").write_text("not a folder\n")
     (root / "fresh").mkdir()
@@ -377,18 +376,18 @@ def bounded(monkeypatch):
     def stop(*args, **kwargs):
         raise WorkStarts
 
-    real_collect, real_check = trainer.Trainer.collect_epoch, checker.check_symmetry
-    real_start = trainer.Trainer.evaluate_at_start
+    real_collect, real_check = trainer.Trainer.collect, checker.check_symmetry
+    real_start = trainer.Trainer.begin
 
-    def arena_start(self, writer):
+    def arena_start(self):
         if self.cfg.env != "arena":
             raise WorkStarts
-        return real_start(self, writer)
+        return real_start(self)
 
-    def first_arena_epoch(self):
-        if self.epoch > 0 or self.cfg.env != "arena":
+    def first_arena_epoch(self, active):
+        if any(r.epoch > 0 for r in active) or self.cfg.env != "arena":
             raise WorkStarts
-        return real_collect(self)
+        return real_collect(self, active)
 
     def check_if_small(env, *, samples, reset_samples, **kwargs):
         if samples > 16 or reset_samples > 16 or "Arena" not in type(env.unwrapped).__name__:

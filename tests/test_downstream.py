@@ -349,7 +349,8 @@ def test_quadruped_goal_runs_over_a_pixel_skill_run(tmp_path):
         tmp_path / "ds",
     )
     assert ds.equivariant and ds.agent.skill_dim == 4
-    last = ds.train()
+    with ds:
+        last = ds.run()[0]
     assert last["env_steps"] == 200 and "loss/critic" in last
     assert set(ds.buffer.obs) == {"pixels", "goal"} and ds.buffer.obs["pixels"].dtype == np.uint8
     data = mirrored_goal_skills(ds, steps=1)
@@ -367,16 +368,16 @@ class Killed(BaseException):
 
 def interrupt(ds, epoch: int, how: str):
     """When `ds` starts epoch `epoch` (counted from 1): SIGTERM (it arrives during that epoch) or a kill."""
-    collect = ds.collect_epoch
+    collect = ds.collect
 
-    def collect_epoch():
-        if ds.epoch + 1 == epoch:
+    def collect_and_interrupt(active):
+        if ds.record.epoch + 1 == epoch:
             if how == "kill":
                 raise Killed
             signal.raise_signal(getattr(signal, how))
-        return collect()
+        return collect(active)
 
-    ds.collect_epoch = collect_epoch
+    ds.collect = collect_and_interrupt
     return ds
 
 
@@ -427,9 +428,8 @@ def tensorboard_scalars(folder, tag):
 
 def test_a_stopped_killed_and_resumed_run_writes_the_rows_of_an_uninterrupted_one(gisd_skills, tmp_path):
     cfg = small_config(gisd_skills)  # 6 epochs
-    whole = Downstream(cfg, tmp_path / "whole", skills=gisd_skills)
-    whole.train()
-    whole.close()
+    with Downstream(cfg, tmp_path / "whole", skills=gisd_skills) as whole:
+        whole.run()
 
     out = tmp_path / "parts"
 
@@ -439,30 +439,25 @@ def test_a_stopped_killed_and_resumed_run_writes_the_rows_of_an_uninterrupted_on
     # 1. a 4-epoch run (--resume on a folder with no run starts one) gets SIGTERM during epoch 3: it ends the
     #    epoch, checkpoints it and stops, without highlevel.pt
     short = dataclasses.replace(cfg, steps=1600)
-    ds = interrupt(resume(short), 3, "SIGTERM")
-    assert not ds.resume and ds.resumed_from is None
-    ds.train()
-    ds.close()
-    assert ds.stopped_by == "SIGTERM" and ds.epoch == 3
+    with interrupt(resume(short), 3, "SIGTERM") as ds:
+        assert not ds.record.resumed and ds.record.resumed_from is None
+        ds.run()
+    assert ds.stopped_by == "SIGTERM" and ds.record.epoch == 3
     assert checkpoint_names(out) == ["ckpt_2.pt", "ckpt_3.pt"] and not (out / "highlevel.pt").exists()
     # 2. resumed, it finishes its 4 epochs
-    ds = resume(short)
-    assert ds.resumed_from == out / "ckpt_3.pt" and ds.epoch == 3
-    ds.train()
-    ds.close()
+    with resume(short) as ds:
+        assert ds.record.resumed_from == out / "ckpt_3.pt" and ds.record.epoch == 3
+        ds.run()
     assert ds.stopped_by is None and (out / "highlevel.pt").is_file()
     # 3. resumed with more steps (and so a larger transition buffer) and killed in epoch 6, after epoch 5's
     #    row but before a checkpoint
-    ds = interrupt(resume(cfg), 6, "kill")
-    with pytest.raises(Killed):
-        ds.train()
-    ds.close()
+    with pytest.raises(Killed), interrupt(resume(cfg), 6, "kill") as ds:
+        ds.run()
     assert len(read_csv(out / "metrics.csv")) == 5 and checkpoint_names(out) == ["ckpt_3.pt", "ckpt_4.pt"]
     # 4. resumed from ckpt_4, it drops epoch 5's row and redoes it
-    ds = resume(cfg)
-    assert ds.resumed_from == out / "ckpt_4.pt" and len(read_csv(out / "metrics.csv")) == 4
-    ds.train()
-    ds.close()
+    with resume(cfg) as ds:
+        assert ds.record.resumed_from == out / "ckpt_4.pt" and len(read_csv(out / "metrics.csv")) == 4
+        ds.run()
 
     rows = rows_but_timing(out)
     assert [int(r["epoch"]) for r in rows] == [1, 2, 3, 4, 5, 6]
@@ -485,27 +480,26 @@ def test_a_stopped_killed_and_resumed_run_writes_the_rows_of_an_uninterrupted_on
 def test_a_corrupted_newest_checkpoint_falls_back_to_the_previous_one(gisd_skills, tmp_path, capsys):
     cfg = small_config(gisd_skills, steps=1200, checkpoint_every=1)  # 3 epochs, a checkpoint after each
     out = tmp_path / "ds"
-    ds = Downstream(cfg, out, skills=gisd_skills)
-    ds.train()
-    ds.close()
+    with Downstream(cfg, out, skills=gisd_skills) as ds:
+        ds.run()
     before = rows_but_timing(out)
     assert checkpoint_names(out) == ["ckpt_2.pt", "ckpt_3.pt"]
     data = (out / "ckpt_3.pt").read_bytes()
     (out / "ckpt_3.pt").write_bytes(data[: len(data) // 2])  # cut short, as by a full disk
 
-    ds = Downstream(cfg, out, skills=gisd_skills, resume=True)
-    err = capsys.readouterr().err
-    assert "ckpt_3.pt is truncated" in err and "falling back to the previous checkpoint" in err, err
-    assert ds.resumed_from == out / "ckpt_2.pt" and ds.epoch == 2 and len(read_csv(out / "metrics.csv")) == 2
-    ds.train()
-    ds.close()
+    with Downstream(cfg, out, skills=gisd_skills, resume=True) as ds:
+        err = capsys.readouterr().err
+        assert "ckpt_3.pt is truncated" in err and "falling back to the previous checkpoint" in err, err
+        r = ds.record
+        assert r.resumed_from == out / "ckpt_2.pt" and r.epoch == 2 and len(read_csv(out / "metrics.csv")) == 2
+        ds.run()
     assert rows_but_timing(out) == before
 
     # every checkpoint unusable: refused, rather than silently starting again
     (out / "ckpt_2.pt").write_bytes((out / "ckpt_2.pt").read_bytes()[:100])
     (out / "ckpt_3.pt").write_bytes(b"not a checkpoint")
-    with pytest.raises(UserError, match="no usable checkpoint"):
-        Downstream(cfg, out, skills=gisd_skills, resume=True)
+    with pytest.raises(UserError, match="no usable checkpoint"), Downstream(cfg, out, skills=gisd_skills, resume=True):
+        pass
 
 
 def test_downstream_resume_refuses_another_config_and_continues_a_stopped_run(
@@ -513,18 +507,18 @@ def test_downstream_resume_refuses_another_config_and_continues_a_stopped_run(
 ):
     out = tmp_path / "ds"
     line = ["downstream", str(skill_runs["gisd"]), "--task", "ant-multigoal", "--out", str(out), "--no-progress"]
-    collect = Downstream.collect_epoch
+    collect = Downstream.collect
 
-    def sigterm_in_epoch_1(self):
-        if self.epoch == 0:
+    def sigterm_in_epoch_1(self, active):
+        if self.record.epoch == 0:
             signal.raise_signal(signal.SIGTERM)
-        return collect(self)
+        return collect(self, active)
 
-    monkeypatch.setattr(Downstream, "collect_epoch", sigterm_in_epoch_1)
+    monkeypatch.setattr(Downstream, "collect", sigterm_in_epoch_1)
     assert main([*line, *FAST, "checkpoint_every=5", "--steps", "800"]) == 143  # FAST's --steps, overridden
     assert "stopped by SIGTERM at epoch 1" in capsys.readouterr().out
     assert checkpoint_names(out) == ["ckpt_1.pt"] and not (out / "transfer.json").exists()
-    monkeypatch.setattr(Downstream, "collect_epoch", collect)
+    monkeypatch.setattr(Downstream, "collect", collect)
 
     assert main(line) == 2  # without --resume, a folder that holds a run is refused as before
     err = capsys.readouterr().err.strip()

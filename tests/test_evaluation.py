@@ -53,7 +53,8 @@ def runs(tmp_path_factory):
     """Two briefly trained arena runs (GISD with an equivariant policy, METRA) under one folder."""
     root = tmp_path_factory.mktemp("runs")
     for algo in ("gisd", "metra"):
-        Trainer(tiny_config(algo), root / algo).train()
+        with Trainer(tiny_config(algo), root / algo) as run:
+            run.run()
     return root
 
 

@@ -217,17 +217,19 @@ def test_evaluation_skills_are_drawn_fresh_at_every_evaluation(tmp_path):
 
     cfg = preset("arena-gisd").override(steps=1600, progress=False)
     trainer = Trainer(cfg, tmp_path / "fresh")
-    first = trainer.evaluation_skills()
-    trainer.epoch = 5
-    later = trainer.evaluation_skills()
+    (r,) = trainer.records
+    first = trainer.evaluation_skills(r)
+    r.epoch = 5
+    later = trainer.evaluation_skills(r)
     assert first.shape == later.shape == (48, 2)
     assert not np.allclose(first, later)
-    np.testing.assert_array_equal(later, trainer.evaluation_skills())  # reproducible, so a resumed run draws the same
+    np.testing.assert_array_equal(later, trainer.evaluation_skills(r))  # reproducible, so a resumed run draws the same
     trainer.close()
     fixed = Trainer(cfg.override(eval_skill_draw="fixed"), tmp_path / "fixed")
-    a = fixed.evaluation_skills()
-    fixed.epoch = 5
-    np.testing.assert_array_equal(a, fixed.evaluation_skills())
+    (r,) = fixed.records
+    a = fixed.evaluation_skills(r)
+    r.epoch = 5
+    np.testing.assert_array_equal(a, fixed.evaluation_skills(r))
     fixed.close()
 
 
@@ -357,8 +359,11 @@ def test_a_run_made_before_the_official_networks_is_refused_on_resume(tmp_path):
         old.pop(name)
     (tmp_path / "old").mkdir()
     (tmp_path / "old" / "config.json").write_text(json.dumps(old))
-    with pytest.raises(UserError, match="predates METRA's official networks"):
-        Trainer(cfg, tmp_path / "old", resume=True)
+    with (
+        pytest.raises(UserError, match="predates METRA's official networks"),
+        Trainer(cfg, tmp_path / "old", resume=True),
+    ):
+        pass
 
 
 def test_an_orbit_normalised_gisd_agent_is_exactly_symmetric():

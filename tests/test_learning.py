@@ -25,6 +25,7 @@ def random_reference():
 def test_skills_cover_clearly_more_than_a_random_policy(name, random_reference, tmp_path):
     torch.set_num_threads(1)  # as a sweep worker runs; more threads only contend at this size
     cfg = preset(name).override(steps=STEPS, eval_every=10**6, checkpoint_every=10**6, progress=False, seed=0)
-    last = Trainer(cfg, tmp_path / name).train()
+    with Trainer(cfg, tmp_path / name) as run:
+        last = run.run()[cfg.seed]
     assert last["env_steps"] == STEPS
     assert last["coverage"] > 1.3 * random_reference, (last["coverage"], random_reference)

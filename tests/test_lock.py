@@ -33,14 +33,14 @@ def test_a_folder_held_by_another_process_is_refused_naming_it_and_freed_by_its_
     proc = holder(folder)
     cfg = preset("arena-metra").override(steps=800, progress=False, hidden=(16, 16))
     try:
-        with pytest.raises(UserError, match=rf"in use by process {proc.pid}\b"):
-            Trainer(cfg, folder)
+        with pytest.raises(UserError, match=rf"in use by process {proc.pid}\b"), Trainer(cfg, folder):
+            pass
         assert not (folder / "config.json").exists()  # refused before writing anything
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait()
-    trainer = Trainer(cfg, folder)  # the kernel dropped the dead holder's lock
-    trainer.close()
+    with Trainer(cfg, folder):  # the kernel dropped the dead holder's lock
+        pass
     assert (folder / "config.json").exists()
 
 

@@ -131,18 +131,18 @@ def arena_config(**changes):
 
 def test_a_skill_run_folder_records_its_provenance_at_creation_and_at_every_resume(tmp_path):
     out = tmp_path / "run"
-    trainer = Trainer(arena_config(), out)
-    trainer.close()
+    with Trainer(arena_config(), out):
+        pass
     created = read(out)
     assert FIELDS <= set(created) and created["resumes"] == []
     assert created["config_threads"] == 1 and created["torch_threads"] == 1
 
-    trainer = Trainer(arena_config(), out, resume=True)  # no checkpoint yet: it continues from step 0
-    trainer.epoch, trainer.env_steps = 1, 800
-    trainer.save_checkpoint()
-    trainer.close()
-    trainer = Trainer(arena_config(threads=0), out, resume=True)  # threads may change on resume
-    trainer.close()
+    with Trainer(arena_config(), out, resume=True) as trainer:  # no checkpoint yet: it continues from step 0
+        (r,) = trainer.records
+        r.epoch, r.env_steps = 1, 800
+        trainer.save_checkpoint(r)
+    with Trainer(arena_config(threads=0), out, resume=True):  # threads may change on resume
+        pass
     data = read(out)
     assert {k: data[k] for k in created if k != "resumes"} == {k: created[k] for k in created if k != "resumes"}
     assert [r["resumed_at"] for r in data["resumes"]] == [0, 800]
@@ -163,19 +163,16 @@ def test_a_downstream_folder_records_its_provenance_at_creation_and_at_every_res
         run=str(skills.path), steps=800, num_envs=2, hidden=(16, 16), device="cpu", progress=False, torch_threads=1
     )
     out = tmp_path / "ds"
-    ds = Downstream(cfg, out, skills=skills)
-    ds.prepare_folder()
-    ds.close()
+    with Downstream(cfg, out, skills=skills):
+        pass
     created = read(out)
     assert FIELDS <= set(created) and created["resumes"] == [] and created["config_threads"] == 1
 
-    ds = Downstream(cfg, out, skills=skills, resume=True)
-    ds.epoch, ds.env_steps = 1, 400
-    ds.save_checkpoint()
-    ds.close()
-    ds = Downstream(cfg, out, skills=skills, resume=True)
-    ds.prepare_folder()  # a resumed run rewrites config.json but keeps the record of its start
-    ds.close()
+    with Downstream(cfg, out, skills=skills, resume=True) as ds:
+        ds.record.epoch, ds.record.env_steps = 1, 400
+        ds.save_checkpoint(ds.record)
+    with Downstream(cfg, out, skills=skills, resume=True):  # it rewrites config.json, keeps the record of its start
+        pass
     data = read(out)
     assert data["recorded_at"] == created["recorded_at"]
     assert [r["resumed_at"] for r in data["resumes"]] == [0, 400]

@@ -76,10 +76,10 @@ def pause():
 
 if point == "after-metrics":  # the epoch's metrics row is on disk, its checkpoint is not
     save = trainer.Trainer.save_checkpoint
-    def save_checkpoint(self):
-        if self.epoch == epoch:
+    def save_checkpoint(self, r):
+        if r.epoch == epoch:
             pause()
-        return save(self)
+        return save(self, r)
     trainer.Trainer.save_checkpoint = save_checkpoint
 else:  # half of the file is in its temporary
     target = {"mid-checkpoint": f"ckpt_{epoch}.pt", "mid-metrics-rewrite": "metrics.csv"}[point]

@@ -113,8 +113,7 @@ def test_stacking_refuses_what_it_cannot_batch():
 # ---------------------------------------------------------------------------------------- seed-batched runs
 import csv  # noqa: E402
 
-from gisd.training.seed_batch import SeedBatch, seed_folder  # noqa: E402
-from gisd.training.trainer import Trainer  # noqa: E402
+from gisd.training.trainer import Trainer, seed_folder  # noqa: E402
 
 TIMING = ("sps", "wall_time")
 
@@ -141,11 +140,8 @@ def rows(folder):
 
 
 def train_alone(cfg, out, resume=False):
-    t = Trainer(cfg, out, resume=resume)
-    try:
-        t.train()
-    finally:
-        t.close()
+    with Trainer(cfg, out, resume=resume) as t:
+        t.run()
 
 
 def first_difference(got: list[dict], want: list[dict]) -> tuple[int, str, str, str] | None:
@@ -161,11 +157,8 @@ def test_each_seed_of_a_batched_run_is_bitwise_the_seed_trained_alone(tmp_path, 
     """Collection, updates and evaluation batched over seeds give each seed the metrics.csv of the seed alone,
     every digit: the epoch-0 row and four epochs, with updates."""
     cfg = tiny(name)
-    batch = SeedBatch(cfg, [3, 5], tmp_path / "batch")
-    try:
-        batch.train()
-    finally:
-        batch.close()
+    with Trainer(cfg, tmp_path / "batch", seeds=[3, 5]) as batch:
+        batch.run()
     for s in (3, 5):
         train_alone(cfg.override(seed=s), tmp_path / f"alone{s}")
         got, want = rows(seed_folder(tmp_path / "batch", s)), rows(tmp_path / f"alone{s}")
@@ -175,56 +168,44 @@ def test_each_seed_of_a_batched_run_is_bitwise_the_seed_trained_alone(tmp_path, 
 
 def test_a_seed_of_a_batched_run_resumes_alone_on_its_own_stream(tmp_path):
     cfg = tiny()
-    batch = SeedBatch(cfg.override(steps=2400), [0, 1], tmp_path / "batch")
-    try:
-        batch.train()
-    finally:
-        batch.close()
+    with Trainer(cfg.override(steps=2400), tmp_path / "batch", seeds=[0, 1]) as batch:
+        batch.run()
     train_alone(cfg.override(seed=1), seed_folder(tmp_path / "batch", 1), resume=True)
     train_alone(cfg.override(seed=1), tmp_path / "alone")
     assert rows(seed_folder(tmp_path / "batch", 1)) == rows(tmp_path / "alone")
 
 
-def test_a_seed_that_turns_non_finite_stops_alone_and_the_others_finish(tmp_path, cli, monkeypatch):
+@pytest.mark.parametrize("poisoned", [0, 1, 2])  # the first seed, a middle one, the last
+def test_a_seed_that_turns_non_finite_stops_alone_and_the_others_finish(tmp_path, cli, monkeypatch, poisoned):
     from gisd.agents.skill_discovery import SkillAgent
 
     update, calls = SkillAgent.update, []
 
-    def poison_seed_1(self, batch):
+    def poison(self, batch):
         out = update(self, batch)
         calls.append(1)
         if self.seeds and len(calls) == 15:  # in the second epoch of updates, epoch 3
-            with torch.no_grad():
-                self.critic.head.net[0].weight[2].fill_(float("nan"))  # member 2: seed 1's first twin
+            with torch.no_grad():  # member 2k: seed k's first twin
+                self.critic.head.net[0].weight[2 * poisoned].fill_(float("nan"))
         return out
 
-    monkeypatch.setattr(SkillAgent, "update", poison_seed_1)
+    monkeypatch.setattr(SkillAgent, "update", poison)
     out = tmp_path / "batch"
+    seeds = ["0", "1", "2"]
     rc, stdout, err = cli(
-        [
-            "train",
-            "--preset",
-            "arena-metra",
-            "--seeds",
-            "0",
-            "1",
-            "--out",
-            str(out),
-            "--no-progress",
-            "--set",
-            "steps=4000",
-            "grad_steps=10",
-            "hidden=32,32",
-            "threads=1",
-            "checkpoint_every=1",
-        ]
+        ["train", "--preset", "arena-metra", "--seeds", *seeds, "--out", str(out), "--no-progress", "--set"]
+        + ["steps=4000", "grad_steps=10", "hidden=32,32", "threads=1", "checkpoint_every=1"]
     )
     assert rc == 1
-    assert "seed 1 stopped: non-finite" in err and "the other seeds go on" in err, err
-    assert "done: seed 0, 4,000 env steps" in stdout, stdout
-    assert [r["epoch"] for r in rows(out / "seed0")] == [str(e) for e in range(6)]
-    assert [r["epoch"] for r in rows(out / "seed1")] == [str(e) for e in range(3)]  # stopped in epoch 3
-    for path in (out / "seed1").glob("ckpt_*.pt"):
+    assert f"seed {poisoned} stopped: non-finite" in err and "the other seeds go on" in err, err
+    assert err.strip().splitlines()[-1] == f"gisd train: stopped: seed {poisoned}", err
+    for s in {0, 1, 2} - {poisoned}:  # at their own budget, learning from their own learning_starts
+        assert f"done: seed {s}, 4,000 env steps" in stdout, stdout
+        got = rows(out / f"seed{s}")
+        assert [r["epoch"] for r in got] == [str(e) for e in range(6)]
+        assert [bool(r["loss/critic"]) for r in got] == [False, False, True, True, True, True]
+    assert [r["epoch"] for r in rows(out / f"seed{poisoned}")] == [str(e) for e in range(3)]  # stopped in epoch 3
+    for path in (out / f"seed{poisoned}").glob("ckpt_*.pt"):
         state = torch.load(path, weights_only=False)
         assert all(torch.isfinite(t).all() for t in state["agent"]["modules"].values() if t.is_floating_point()), path
 
@@ -240,7 +221,7 @@ def test_seed_sets_that_cannot_run_are_refused_before_any_work(tmp_path, cli, mo
     import gisd.training.buffer as buffer
 
     one = Trainer(tiny(), tmp_path / "probe")
-    need = one.buffer.nbytes
+    need = one.records[0].buffer.nbytes
     one.close()
     monkeypatch.setattr(buffer, "available_memory_bytes", lambda: int(2 * need))
     rc, _, err = cli(base + ["--seeds", "0", "1", "2", "3", "--out", str(tmp_path / "m")])

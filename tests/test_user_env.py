@@ -111,24 +111,19 @@ def test_a_seed_batch_of_a_looped_environment_evaluates_each_seed_alone(tmp_path
     """A batch of S × eval_skills simulators would multiply a looped environment's memory for no speed: there
     each seed evaluates in its own eval_skills environments, as alone; a native batch (the arena) batches it."""
     from gisd.training.config import config_for_env, preset
-    from gisd.training.seed_batch import SeedBatch
+    from gisd.training.trainer import Trainer
 
     monkeypatch.syspath_prepend(str(EXAMPLES))
     small = dict(
         steps=800, eval_every=1, eval_skills=4, hidden=(24, 24), learning_starts=10_000, threads=1, progress=False
     )
-    looped = SeedBatch(config_for_env("tripod:TripodEnv", "metra", 6, 3).override(**small), [0, 1], tmp_path / "t")
-    try:
+    tripod = config_for_env("tripod:TripodEnv", "metra", 6, 3).override(**small)
+    with Trainer(tripod, tmp_path / "t", seeds=[0, 1]) as looped:
         assert not looped.batched_evaluation
-        last = looped.train()
+        last = looped.run()
         assert all(last[s]["coverage"] is not None for s in (0, 1))
-        assert looped.eval_env is None and all(r.eval_env.num_envs == 4 for r in looped.runs)
-    finally:
-        looped.close()
-    native = SeedBatch(preset("arena-metra").override(**small), [0, 1], tmp_path / "a")
-    try:
+        assert looped.eval_env.num_envs == 4  # one seed's skills at a time
+    with Trainer(preset("arena-metra").override(**small), tmp_path / "a", seeds=[0, 1]) as native:
         assert native.batched_evaluation
-        native.train()
-        assert native.eval_env.num_envs == 8 and all(r.eval_env is None for r in native.runs)
-    finally:
-        native.close()
+        native.run()
+        assert native.eval_env.num_envs == 8

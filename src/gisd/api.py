@@ -26,12 +26,14 @@ from gisd.errors import UserError
 
 @dataclass(frozen=True)
 class Run:
-    """A trained run: its folder (an ordinary run folder), config and last metrics row."""
+    """A trained run: its folder (an ordinary run folder), config and last metrics row; `stopped`: why it
+    stopped before its steps (non-finite numbers), else None."""
 
     folder: Path
     config: object
     env_steps: int
     metrics: dict
+    stopped: str | None = None
 
 
 def train(
@@ -44,10 +46,9 @@ def train(
     **changes,
 ) -> Run | list[Run]:
     """Train `preset` (any of `gisd.training.config.PRESETS`) with `changes` to its fields; one `Run`, or with
-    `seeds` one per seed, trained together (`gisd.training.seed_batch`) into OUT/seed<N>."""
+    `seeds` one per seed, trained together in one process (`gisd.training.trainer`) into OUT/seed<N>."""
     from gisd.training.config import Config
     from gisd.training.config import preset as preset_config
-    from gisd.training.seed_batch import SeedBatch
     from gisd.training.trainer import Trainer
 
     base = preset_config(preset)
@@ -58,20 +59,13 @@ def train(
     cfg = Config.from_dict({**base.to_dict(), **changes, "seed": seed})
     cfg.validate()
     if seeds is not None:
-        root = Path(out) if out is not None else Path("runs") / f"{preset}-seeds"
-        batch = SeedBatch(cfg, list(seeds), root, resume=resume)
-        try:
-            last = batch.train()
-        finally:
-            batch.close()
-        return [Run(r.out, r.cfg, r.env_steps, last[r.cfg.seed]) for r in batch.runs]
-    folder = Path(out) if out is not None else Path("runs") / f"{preset}-seed{seed}"
-    trainer = Trainer(cfg, folder, resume=resume)
-    try:
-        last = trainer.train()
-    finally:
-        trainer.close()
-    return Run(trainer.out, cfg, trainer.env_steps, last)
+        out = Path(out) if out is not None else Path("runs") / f"{preset}-seeds"
+    else:
+        out = Path(out) if out is not None else Path("runs") / f"{preset}-seed{seed}"
+    with Trainer(cfg, out, seeds=seeds, resume=resume) as trainer:
+        last = trainer.run()
+    runs = [Run(r.out, r.cfg, r.env_steps, last[r.seed], r.stopped) for r in trainer.records]
+    return runs if seeds is not None else runs[0]
 
 
 class SkillPolicy:

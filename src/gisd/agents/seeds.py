@@ -5,6 +5,9 @@
     metrics = batched.update(batch)                              # batch tensors (S, B, ·); metrics (S,)
     seed_state(batched, template, s)                             # seed s's state as a single agent's
 
+`SeedAgents` is the learner every skill run trains with: S seeds behind one interface whose inputs and
+outputs carry a leading seed axis, one agent of S members for S > 1 and the seed's own agent for S = 1.
+
 φ, the actor and the target critics of seed s are member s of their networks (`gisd.nn.members`), its twin
 critics members 2s and 2s + 1 of the critic; λ and α are vectors over the seeds. One batched step computes
 every seed's losses, sums them (the seeds' parameters are disjoint, so each gets exactly the gradient of
@@ -14,6 +17,7 @@ generator. A member computes what its network alone computes, so a batched step 
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from gisd.agents.networks import MemberTrunks, SkillCritic
@@ -56,6 +60,70 @@ def stack_agents(agents: list[SkillAgent]) -> SkillAgent:
         batched.actor.head.follow(first_twin_gate(batched.critic))
     batched.load_training_state(_stack_states([a.training_state() for a in agents], batched.training_state()))
     return batched
+
+
+class SeedAgents:
+    """The skill agents of S seeds as one learner: every input and output has a leading seed axis (S, ·).
+
+    For S > 1 one agent of S members (`stack_agents`) computes all of them in each call; for S = 1 the seed's
+    own agent does, unbatched, so a single run computes what any single agent computes (pixel encoders too,
+    which are not batched over seeds). Seed s's noise comes from `generators[s]`.
+
+    :ivar agent: the agent that computes (batched for S > 1). :ivar template: seed 0's single agent: the shapes
+        and param groups of one seed's training state.
+    """
+
+    def __init__(self, agents: list[SkillAgent], generators: list[torch.Generator]):
+        self.seeds = len(agents)
+        self.template = agents[0]
+        self.agent = agents[0] if self.seeds == 1 else stack_agents(agents)
+        self.agent.generators = list(generators)
+        self.skill_dim = self.template.skill_dim
+
+    def sample_skills(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return self.template.sample_skills(n, rng)
+
+    def act(self, obs: np.ndarray, z: np.ndarray, deterministic: bool = False) -> np.ndarray:
+        """Actions (S, N, A) for observations (S, N, ·) and skills (S, N, D)."""
+        if self.seeds == 1:
+            return self.agent.act(obs[0], z[0], deterministic=deterministic)[None]
+        return self.agent.act(obs, z, deterministic=deterministic)
+
+    def update(self, samples: list[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]:
+        """One gradient step of every seed on its batch `samples[s]`; the logged scalars, each (S,)."""
+        tensor = self.agent._tensor
+        if self.seeds == 1:
+            return {
+                k: v.unsqueeze(0) for k, v in self.agent.update({k: tensor(v) for k, v in samples[0].items()}).items()
+            }
+        return self.agent.update({k: torch.stack([tensor(b[k]) for b in samples]) for k in samples[0]})
+
+    def seed_state(self, s: int) -> dict:
+        """Seed s's training state as a single agent's (`Learner.training_state`), as its checkpoint holds it."""
+        return self.agent.training_state() if self.seeds == 1 else seed_state(self.agent, self.template, s)
+
+    def load_seed_states(self, states: dict[int, dict]) -> None:
+        """Seed s takes the single agent's training state states[s]; the seeds not in `states` keep theirs."""
+        if self.seeds == 1:
+            self.agent.load_training_state(states[0])
+            return
+        full = [states[s] if s in states else seed_state(self.agent, self.template, s) for s in range(self.seeds)]
+        self.agent.load_training_state(_stack_states(full, self.agent.training_state()))
+
+    def nonfinite_weights(self) -> dict[int, str]:
+        """Per seed whose weights hold a NaN or infinite entry, the first such parameter or buffer."""
+        ones, S = self.template.state_dict(), self.seeds
+        out: dict[int, str] = {}
+        for name, t in self.agent.state_dict().items():
+            if not t.is_floating_point() or bool(torch.isfinite(t).all()):
+                continue
+            if S == 1 or t.shape == ones[name].shape:  # a tensor the seeds share
+                bad = range(S)
+            else:  # seed s's part: members s·k … (s + 1)·k − 1, or entry s of a per-seed scalar
+                bad = (~torch.isfinite(t.reshape(S, -1)).all(1)).nonzero().flatten().tolist()
+            for s in bad:
+                out.setdefault(s, name)
+        return out
 
 
 def seed_state(batched: SkillAgent, template: SkillAgent, s: int) -> dict:

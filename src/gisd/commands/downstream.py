@@ -125,38 +125,35 @@ def run(args) -> int:
 
     cfg = resolve_config(args)
     torch.set_num_threads(cfg.torch_threads)
-    ds = Downstream(cfg, args.out, resume=args.resume)
-    try:
+    with Downstream(cfg, args.out, resume=args.resume) as ds:
         if args.fourier_figure and ds.skills.space is None:
             raise UserError(f"--fourier-figure needs GISD skills; {args.run} is a {ds.skills.config.algo} run")
         print_start(args, ds)
-        last = ds.train()
+        last = ds.run()[cfg.seed]
         if ds.stopped_by:
             print(
-                f"stopped by {ds.stopped_by} at epoch {ds.epoch}, checkpoint written; continue with --resume",
+                f"stopped by {ds.stopped_by} at epoch {ds.record.epoch}, checkpoint written; continue with --resume",
                 flush=True,
             )
             return STOP_EXIT_CODES.get(ds.stopped_by, 1)
         print(
-            f"done: {ds.env_steps:,} env steps, return {last.get('return', float('nan')):.1f} (last epoch), "
+            f"done: {ds.record.env_steps:,} env steps, return {last.get('return', float('nan')):.1f} (last epoch), "
             f"deterministic {last.get('eval_return', float('nan')):.1f}; metrics {args.out / 'metrics.csv'}",
             flush=True,
         )
         print_transfer(args, ds)
-    finally:
-        ds.close()
     return 0
 
 
 def print_start(args, ds) -> None:
     """Where the run starts (on --resume: from which checkpoint) and what it trains."""
-    cfg = ds.cfg
+    cfg, r = ds.cfg, ds.record
     if args.resume:
         start = (
-            f"resuming from {ds.resumed_from.name}, epoch {ds.epoch} of {ds.total_epochs}"
-            if ds.resumed_from
+            f"resuming from {r.resumed_from.name}, epoch {r.epoch} of {ds.total_epochs}"
+            if r.resumed_from
             else "no checkpoint yet: starting from epoch 0"
-            if ds.resume
+            if r.resumed
             else "no run there yet: starting it"
         )
         print(f"--resume: {start}", flush=True)

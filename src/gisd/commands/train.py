@@ -91,92 +91,61 @@ def resolve_config(args, saved: Path | None = None):
 
 
 def run(args) -> int:
-    from gisd.agents.skill_discovery import NonFiniteError
+    """`gisd train`: one run, or with --seeds the seeds of one configuration in one process; exit 1 where a
+    seed stopped on non-finite numbers (each named), 130/143 on a stop signal."""
     from gisd.training.trainer import STOP_EXIT_CODES, Trainer
 
-    if getattr(args, "seeds", None):
-        return run_seeds(args)
-    cfg, out = resolve_config(args)
-    trainer = Trainer(cfg, out, resume=args.resume)
-    if args.resume:
-        start = (
-            f"resuming from {trainer.resumed_from.name}, epoch {trainer.epoch}"
-            if trainer.resumed_from
-            else "no checkpoint yet: starting from epoch 0"
-            if trainer.resume
-            else "no run there yet: starting it"
-        )
-        print(f"--resume: {start}", flush=True)
-    precision = "" if cfg.precision == "fp32" else f" ({cfg.precision} updates)"
-    print(
-        f"run folder: {out}  ({cfg.algo} on {cfg.env}, {cfg.steps:,} env steps, device {trainer.device}{precision}, "
-        f"replay buffer {trainer.buffer.nbytes / 2**20:.0f} MiB)",
-        flush=True,
-    )
-    try:
-        last = trainer.train()
-    except NonFiniteError as exc:
-        from gisd.runs.checkpoint import checkpoint_paths
-
-        paths = checkpoint_paths(out)
-        kept = f"the last good checkpoint, {paths[0]}, is kept" if paths else "no checkpoint had been written yet"
-        print(f"gisd train: stopped: {exc}; {kept}", file=sys.stderr)
-        return 1
-    finally:
-        trainer.close()
+    seeds = getattr(args, "seeds", None)
+    if seeds and args.resume and args.out is not None:
+        if not (args.out / "seeds.json").exists() and (args.out / "config.json").exists():
+            raise UserError(
+                f"--resume --seeds: {args.out} is a single run, not a folder of seeds; resume it without --seeds"
+            )
+    saved = args.out / f"seed{seeds[0]}" if seeds and args.out is not None else None
+    cfg, out = resolve_config(args, saved=saved)
+    with Trainer(cfg, out, seeds=seeds, resume=args.resume) as trainer:
+        print_start(args, cfg, trainer)
+        last = trainer.run()
     if trainer.stopped_by:
         print(
-            f"stopped by {trainer.stopped_by} at epoch {trainer.epoch}, checkpoint written; continue with --resume",
+            f"stopped by {trainer.stopped_by} at epoch {trainer.records[0].epoch}, checkpoint written; "
+            "continue with --resume",
             flush=True,
         )
         return STOP_EXIT_CODES.get(trainer.stopped_by, 1)
-    cov = last.get("coverage")
-    print(
-        f"done: {trainer.env_steps:,} env steps, coverage {cov if cov is not None else 'n/a'} cells; "
-        f"skill plot {out / 'skills.png'}, metrics {out / 'metrics.csv'}",
-        flush=True,
-    )
-    return 0
-
-
-def run_seeds(args) -> int:
-    """`gisd train --seeds …`: the seeds of one configuration in one process (`gisd.training.seed_batch`)."""
-    from gisd.training.seed_batch import SeedBatch
-    from gisd.training.trainer import STOP_EXIT_CODES
-
-    if (
-        args.resume
-        and args.out is not None
-        and not (args.out / "seeds.json").exists()
-        and (args.out / "config.json").exists()
-    ):
-        raise UserError(
-            f"--resume --seeds: {args.out} is a single run, not a folder of seeds; resume it without --seeds"
-        )
-    cfg, root = resolve_config(args, saved=None if args.out is None else args.out / f"seed{args.seeds[0]}")
-    batch = SeedBatch(cfg, args.seeds, root, resume=args.resume)
-    first = batch.runs[0]
-    print(
-        f"seed-batched runs: {', '.join(str(r.out) for r in batch.runs)}  ({cfg.algo} on {cfg.env}, {cfg.steps:,} env "
-        f"steps each, device {first.device}, replay buffers {len(batch.runs) * first.buffer.nbytes / 2**20:.0f} MiB)",
-        flush=True,
-    )
-    try:
-        last = batch.train()
-    finally:
-        batch.close()
-    if batch.stopped_by:
-        print(
-            f"stopped by {batch.stopped_by} at epoch {first.epoch}, checkpoints written; continue with --resume",
-            flush=True,
-        )
-        return STOP_EXIT_CODES.get(batch.stopped_by, 1)
-    for r in batch.runs:
-        if r.cfg.seed not in batch.failed:
-            cov = last[r.cfg.seed].get("coverage")
+    stopped = [r for r in trainer.records if r.stopped]
+    for r in trainer.records:
+        if r.stopped is None:
+            cov = last[r.seed].get("coverage")
+            where = f"seed {r.seed}, " if seeds else ""
             print(
-                f"done: seed {r.cfg.seed}, {r.env_steps:,} env steps, coverage {cov if cov is not None else 'n/a'} cells; "
-                f"{r.out}",
+                f"done: {where}{r.env_steps:,} env steps, coverage {cov if cov is not None else 'n/a'} cells; "
+                f"skill plot {r.out / 'skills.png'}, metrics {r.out / 'metrics.csv'}",
                 flush=True,
             )
-    return 1 if batch.failed else 0
+    if stopped and seeds:
+        print(f"gisd train: stopped: {', '.join(f'seed {r.seed}' for r in stopped)}", file=sys.stderr)
+    return 1 if stopped else 0
+
+
+def print_start(args, cfg, trainer) -> None:
+    """Where each seed starts (on --resume: from which checkpoint) and what the run trains."""
+    for r in trainer.records:
+        if args.resume:
+            start = (
+                f"resuming from {r.resumed_from.name}, epoch {r.epoch}"
+                if r.resumed_from
+                else "no checkpoint yet: starting from epoch 0"
+                if r.resumed
+                else "no run there yet: starting it"
+            )
+            print(f"--resume: {r.out}: {start}" if len(trainer.records) > 1 else f"--resume: {start}", flush=True)
+    precision = "" if cfg.precision == "fp32" else f" ({cfg.precision} updates)"
+    folders = ", ".join(str(r.out) for r in trainer.records)
+    buffers = sum(r.buffer.nbytes for r in trainer.records) / 2**20
+    print(
+        f"{'run folder' if len(trainer.records) == 1 else 'seed-batched runs'}: {folders}  ({cfg.algo} on {cfg.env}, "
+        f"{cfg.steps:,} env steps{' each' if len(trainer.records) > 1 else ''}, device {trainer.device}{precision}, "
+        f"replay buffer{'s' if len(trainer.records) > 1 else ''} {buffers:.0f} MiB)",
+        flush=True,
+    )

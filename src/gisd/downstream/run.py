@@ -34,12 +34,11 @@ from gisd.downstream.transfer import evaluate_transfer
 from gisd.errors import UserError
 from gisd.runs import checkpoint as ckpt
 from gisd.runs import folder as run_folder
+from gisd.runs import streams
 from gisd.runs.checkpoint import owned, writing
 from gisd.runs.config import RunConfig, check_positive
 from gisd.runs.device import resolve_device
-from gisd.runs.lock import hold
-from gisd.runs.loop import EpochLoop
-from gisd.runs.metrics import MetricsLog
+from gisd.runs.loop import EpochLoop, SeedRecord
 
 
 @dataclass
@@ -124,25 +123,24 @@ def uses_equivariant_high_level(cfg: DownstreamConfig, skills: SkillRun) -> bool
 
 
 class Downstream(EpochLoop):
-    """A downstream run: the frozen skills of `cfg.run`, the task envs, the high-level SAC, its folder `out`.
+    """A downstream run: the frozen skills of `cfg.run`, the task envs, the high-level SAC, its folder `out`
+    (one seed, `record`, on the loop every run shares).
 
     :param resume: continue the run in `out` from its newest usable checkpoint (a folder that holds no run
-        yet starts one); a folder made with another config (RESUMABLE_CHANGES aside) is refused before
-        the skills are loaded.
+        yet starts one); a folder made with another config (RESUMABLE_CHANGES aside) is refused before the
+        skills are loaded.
     """
 
     resumable_changes = RESUMABLE_CHANGES
+    what = "downstream run"
+    command = "gisd downstream"
 
-    def __init__(
-        self, cfg: DownstreamConfig, out: Path | None = None, *, skills: SkillRun | None = None, resume: bool = False
-    ):
+    def __init__(self, cfg: DownstreamConfig, out: Path, *, skills: SkillRun | None = None, resume: bool = False):
         cfg.validate()
-        self.cfg, self.out = cfg, Path(out) if out is not None else None
-        if resume and self.out is None:
-            raise UserError("--resume needs --out, the downstream folder to continue")
-        self.resume = resume and self._check_resumable()
+        super().__init__(cfg, [], resolve_device(cfg.device), resume)
+        if resume:  # a look before the work of loading (entering checks again, under the folder's lock)
+            self._check_folder(Path(out))
         self.task = task_named(cfg.task)
-        self.device = resolve_device(cfg.device)
         self.skills = skills or load_skill_run(cfg.run, self.device)
         if self.skills.config.env != self.task.skill_env:
             raise UserError(
@@ -150,24 +148,24 @@ class Downstream(EpochLoop):
                 f"{self.skills.path} was trained on {self.skills.config.env}"
             )
         torch.manual_seed(cfg.seed)
-        self.rng = np.random.default_rng(cfg.seed)
         self.envs = TaskEnvs(self.task, cfg.num_envs, cfg.goal_quadrant or None)
         if cfg.k > self.envs.horizon:
+            self.envs.close()
             raise UserError(f"k must be at most the episode length {self.envs.horizon}, got {cfg.k}")
         self.equivariant = uses_equivariant_high_level(cfg, self.skills)
         self.agent = self._high_level()
         per_epoch = cfg.num_envs * math.ceil(self.envs.horizon / cfg.k)  # high-level steps
         capacity = min(cfg.buffer_size, self.total_epochs * per_epoch)
-        self.buffer = TransitionBuffer(capacity, self.envs.observation_space.sample(), self.agent.skill_dim)
-        self.metrics = MetricsLog(self.out / "metrics.csv", METRIC_FIELDS) if self.out is not None else None
-        self.start_counters()
-        self._lock = hold(self.out, "downstream") if self.out is not None else None  # before the first write
-        try:
-            if self.resume:
-                self.restore()
-        except BaseException:
-            self._lock.release(abandon=True)
-            raise
+        buffer = TransitionBuffer(capacity, self.envs.observation_space.sample(), self.agent.skill_dim)
+        self.records.append(SeedRecord(cfg, out, METRIC_FIELDS, buffer))  # its noise: torch's global stream
+
+    @property
+    def record(self) -> SeedRecord:
+        return self.records[0]
+
+    @property
+    def out(self) -> Path:
+        return self.record.out
 
     def _high_level(self) -> HighLevelSAC:
         cfg, D = self.cfg, self.skills.skill_dim
@@ -182,27 +180,29 @@ class Downstream(EpochLoop):
         )
 
     # ---------------------------------------------------------------- folder
-    def _check_resumable(self) -> bool:
+    def check_resumable(self, r: SeedRecord) -> bool:
+        return self._check_folder(r.out)
+
+    def _check_folder(self, out: Path) -> bool:
         """Whether `out` holds a downstream run made with this config (False: none yet); UserError if it
         holds another run, or a finished one that has no checkpoint to continue from."""
-        if not run_folder.check_resumable(self.out, self.cfg, RESUMABLE_CHANGES, what="downstream run"):
+        if not run_folder.check_resumable(out, self.cfg, self.resumable_changes, what=self.what):
             return False
-        if not ckpt.checkpoint_paths(self.out) and (self.out / "highlevel.pt").exists():
+        if not ckpt.checkpoint_paths(out) and (out / "highlevel.pt").exists():
             raise UserError(
-                f"--resume: {self.out} holds a finished run without checkpoints to continue from; choose another --out"
+                f"--resume: {out} holds a finished run without checkpoints to continue from; choose another --out"
             )
         return True
 
-    def prepare_folder(self) -> None:
-        """Create the run folder (config.json, an empty metrics.csv); a resumed run updates config.json,
-        where only RESUMABLE_CHANGES can differ."""
-        if self.resume:
-            with writing(self.out / run_folder.CONFIG):
-                self.cfg.save(self.out / run_folder.CONFIG)
-            return
-        run_folder.check_creatable(self.out, "downstream run")
-        run_folder.create(self.out, self.cfg, threads=self.cfg.torch_threads)
-        self.metrics.start()
+    def open_folder(self, r: SeedRecord) -> None:
+        """The loop's folder (config.json; an empty metrics.csv); a resumed run updates config.json, where
+        only RESUMABLE_CHANGES can differ."""
+        super().open_folder(r)
+        if r.resumed:
+            with writing(r.out / run_folder.CONFIG):
+                self.cfg.save(r.out / run_folder.CONFIG)
+        else:
+            r.metrics.start()
 
     def save(self) -> Path:
         """highlevel.pt, the trained policy that `load_downstream` reads."""
@@ -213,19 +213,19 @@ class Downstream(EpochLoop):
             "equivariant": self.equivariant,
         }
         with writing(path):
-            ckpt.save_checkpoint(path, {**state, "epoch": self.epoch, "env_steps": self.env_steps})
+            ckpt.save_checkpoint(path, {**state, "epoch": self.record.epoch, "env_steps": self.record.env_steps})
         return path
 
-    def learner_state(self) -> dict:
+    def learner_state(self, r: SeedRecord) -> dict:
         return {
             "highlevel": self.agent.training_state(),
-            "buffer": self.buffer.state_dict(),
+            "buffer": r.buffer.state_dict(),
             "equivariant": self.equivariant,
         }
 
-    def load_learner_state(self, state: dict) -> None:
+    def load_learner_state(self, r: SeedRecord, state: dict) -> None:
         self.agent.load_training_state(owned(state["highlevel"]))
-        self.buffer.load_state_dict(state["buffer"])
+        r.buffer.load_state_dict(state["buffer"])
 
     @property
     def config_threads(self) -> int:
@@ -236,50 +236,53 @@ class Downstream(EpochLoop):
     def steps_per_epoch(self) -> int:
         return self.cfg.num_envs * self.envs.horizon
 
-    def collect_epoch(self) -> SemiMDPEpisodes:
-        obs = self.envs.reset(episode_seeds(self.cfg.seed * 1_000_003 + self.epoch, self.cfg.num_envs))
+    def collect(self, active: list[SeedRecord]) -> SemiMDPEpisodes:
+        (r,) = active
+        obs = self.envs.reset(episode_seeds(streams.task_episodes(self.cfg.seed, r.epoch), self.cfg.num_envs))
         ep = rollout(self.envs, self.skills, lambda o: self.agent.act(o), self.cfg.k, obs)
-        self.buffer.add_episodes(ep)
-        self.env_steps += self.steps_per_epoch
+        r.buffer.add_episodes(ep)
+        r.env_steps += self.steps_per_epoch
         return ep
 
-    def update_epoch(self) -> dict:
-        if len(self.buffer) < max(self.cfg.learning_starts, 1):
-            return {}
+    def update(self, active: list[SeedRecord]) -> dict[SeedRecord, dict]:
+        (r,) = active
+        if len(r.buffer) < max(self.cfg.learning_starts, 1):
+            return {r: {}}
         acc: dict[str, list] = {}
         for _ in range(self.cfg.grad_steps):
-            for key, v in self.agent.update(self.buffer.sample(self.cfg.batch_size, self.rng, self.device)).items():
+            for key, v in self.agent.update(r.buffer.sample(self.cfg.batch_size, r.rng, self.device)).items():
                 acc.setdefault(key, []).append(v)
-        return {key: float(torch.stack(v).mean()) for key, v in acc.items()}
+        return {r: {key: float(torch.stack(v).mean()) for key, v in acc.items()}}
 
-    def epoch_entries(self, collected: SemiMDPEpisodes, stats: dict) -> dict:
+    def entries(self, r: SeedRecord, collected: SemiMDPEpisodes, stats: dict) -> dict:
         returns = collected.returns
-        episodes = (self.epoch + 1) * self.cfg.num_envs  # after the epoch that is ending
+        episodes = r.epoch * self.cfg.num_envs
         return {"episodes": episodes, "return": float(returns.mean()), "return_std": float(returns.std()), **stats}
 
-    def evaluate(self) -> dict:
+    def evaluate(self, due: list[SeedRecord]) -> dict[SeedRecord, dict]:
         """The deterministic high-level policy's mean return, on the same episodes at every evaluation."""
         cfg = self.cfg
-        r = evaluate_returns(
-            self.agent, self.skills, self.envs, k=cfg.k, episodes=cfg.eval_episodes, seed=10_000 + cfg.seed
-        )
-        return {"eval_return": float(r.mean())}
+        seed = streams.downstream_evaluation(cfg.seed)
+        return {r: {"eval_return": float(self._returns(cfg.eval_episodes, seed).mean())} for r in due}
+
+    def _returns(self, episodes: int, seed: int) -> np.ndarray:
+        return evaluate_returns(self.agent, self.skills, self.envs, k=self.cfg.k, episodes=episodes, seed=seed)
 
     def progress_label(self) -> str:
         return f"downstream/{self.cfg.task}"
 
-    def progress_postfix(self, row: dict, last: dict) -> dict:
+    def progress_postfix(self, row: dict) -> dict:
         return {"ret": f"{row['return']:.1f}"}
 
-    def train(self) -> dict:
+    def run(self) -> dict[int, dict]:
         """Train until `cfg.steps`, logging to metrics.csv and TensorBoard and checkpointing, then write
         highlevel.pt; a stop signal ends it after the current epoch with a checkpoint and `stopped_by` set
-        (no highlevel.pt). Returns the last row (a run with nothing left to train: the last one logged)."""
-        self.prepare_folder()
-        last = super().train()
+        (no highlevel.pt). The last row (a run with nothing left to train: the last one logged)."""
+        rows = super().run()
         if self.stopped_by is None:
             self.save()
-        return last or self.metrics.last_row(counts=("epoch", "env_steps", "episodes"))
+        last = rows[self.cfg.seed] or self.record.metrics.last_row(counts=("epoch", "env_steps", "episodes"))
+        return {self.cfg.seed: last}
 
     # ---------------------------------------------------------------- after training
     def transfer(self) -> dict:
@@ -290,30 +293,28 @@ class Downstream(EpochLoop):
             self.envs,
             k=self.cfg.k,
             episodes=self.cfg.transfer_episodes,
-            seed=20_000 + self.cfg.seed,
+            seed=streams.downstream_transfer(self.cfg.seed),
             trained_quadrant=self.cfg.goal_quadrant,
             equivariant=self.equivariant,
         )
-        if self.out is not None:
-            with writing(self.out / "transfer.json"):
-                ckpt.atomic_write_text(self.out / "transfer.json", json.dumps(result, indent=2) + "\n")
+        with writing(self.out / "transfer.json"):
+            ckpt.atomic_write_text(self.out / "transfer.json", json.dumps(result, indent=2) + "\n")
         return result
 
     def close(self) -> None:
         self.envs.close()
-        if self._lock is not None:
-            self._lock.release()
+        super().close()
 
 
 def load_downstream(folder, device: str | None = None) -> Downstream:
-    """A finished downstream run (config.json and highlevel.pt in the folder), its skills and policy restored."""
+    """A finished downstream run (config.json and highlevel.pt in the folder), built and its policy restored
+    (read only: it is not entered, so its folder is neither locked nor written)."""
     folder = Path(folder)
     cfg = DownstreamConfig.load(folder / run_folder.CONFIG)
     if device is not None:
         cfg = dataclasses.replace(cfg, device=device)
     state = ckpt.load_checkpoint(folder / "highlevel.pt")
-    run = Downstream(dataclasses.replace(cfg, num_envs=2, steps=1, buffer_size=1), folder)
-    run.cfg = cfg
+    run = Downstream(cfg, folder)
     run.agent.load_training_state(state["highlevel"])
-    run.epoch, run.env_steps = int(state["epoch"]), int(state["env_steps"])
+    run.record.epoch, run.record.env_steps = int(state["epoch"]), int(state["env_steps"])
     return run

@@ -67,7 +67,7 @@ class VectorEnv(ABC):
         """Start a new episode in every environment; `seed` reseeds them (default: the construction seed, once).
 
         A list of S seeds splits the N environments into S blocks of N / S, block k starting as a batch of
-        N / S reset with seed k would: the seeds of a seed batch collect in one batch (`gisd.training.seed_batch`).
+        N / S reset with seed k would: the seeds of a run collect in one batch (`gisd.training.rollouts`).
         """
         if isinstance(seed, (list, tuple)):
             if not seed or self.num_envs % len(seed):

@@ -17,7 +17,7 @@ loses a run's results. A failed run does not stop the others: it is reported at 
 line, and its full traceback is in its `train.log`.
 
 With `batch_seeds` S > 1, the runs of one method, which differ only by seed, train S at a time in one
-process (`gisd.training.seed_batch`): one worker, S ordinary run folders, one batched update step. A group
+process (`gisd.training.trainer`): one worker, S ordinary run folders, one batched update step. A group
 whose runs stand at different epochs (one resumed further than another) trains them one by one.
 
 The curves are those of the paper's coverage figure: coverage (cells) against environment steps, mean ±

@@ -27,7 +27,7 @@ class RunSpec:
 
 @dataclass(frozen=True)
 class SeedGroup:
-    """Runs of a sweep that differ only by seed, trained together in one process (`gisd.training.seed_batch`)."""
+    """Runs of a sweep that differ only by seed, trained together in one process (`gisd.training.trainer`)."""
 
     name: str
     specs: tuple[RunSpec, ...]

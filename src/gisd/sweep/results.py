@@ -110,19 +110,19 @@ def summary(spec: RunSpec, status: str, t0: float) -> RunResult:
     )
 
 
-def mark_done(folder: Path, trainer) -> None:
-    """Write `done.json` for a run its trainer has taken to its `steps`."""
+def mark_done(folder: Path, run) -> None:
+    """Write `done.json` for a run (a seed's `gisd.runs.loop.SeedRecord`) taken to its `steps`."""
     from gisd.runs.checkpoint import atomic_write_text
 
     marker = {
-        "env_steps": trainer.env_steps,
-        "epoch": trainer.epoch,
-        "steps": trainer.cfg.steps,
+        "env_steps": run.env_steps,
+        "epoch": run.epoch,
+        "steps": run.cfg.steps,
         "coverage": _final_coverage(folder),
         "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
     atomic_write_text(folder / DONE, json.dumps(marker, indent=2) + "\n")
-    print(f"finished {folder.name}: {trainer.env_steps:,} env steps, coverage {marker['coverage']}", flush=True)
+    print(f"finished {folder.name}: {run.env_steps:,} env steps, coverage {marker['coverage']}", flush=True)
 
 
 def finished_folders(specs: list[RunSpec], results: list[RunResult]) -> list[Path]:

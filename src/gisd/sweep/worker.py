@@ -57,20 +57,23 @@ def _train(spec: RunSpec, t0: float) -> RunResult:
     try:
         if run_state(spec) == "finished":  # finished by another sweep while this one waited
             return summary(spec, "finished", t0)
-        trainer = Trainer(cfg, folder, resume=(folder / "config.json").exists())
-        if trainer.epoch:
-            print(f"resuming at epoch {trainer.epoch} ({trainer.env_steps:,} env steps)", flush=True)
-        trainer.train()
+        with Trainer(cfg, folder, resume=(folder / "config.json").exists()) as trainer:
+            (record,) = trainer.records
+            if record.epoch:
+                print(f"resuming at epoch {record.epoch} ({record.env_steps:,} env steps)", flush=True)
+            trainer.run()
     except KeyboardInterrupt:
         print("interrupted; the last checkpoint is kept", flush=True)
         return RunResult(spec.name, "stopped", error="interrupted", seconds=time.monotonic() - t0)
     except BaseException as exc:
         traceback.print_exc()
         return RunResult(spec.name, "failed", error=one_line(exc), seconds=time.monotonic() - t0)
-    if trainer.env_steps < cfg.steps:  # a stop signal: the Trainer checkpointed and returned early
-        print(f"stopped at {trainer.env_steps:,} env steps; the sweep resumes it", flush=True)
-        return _stopped(spec, trainer.env_steps, t0)
-    mark_done(folder, trainer)
+    if record.stopped:
+        return RunResult(spec.name, "failed", error=record.stopped, seconds=time.monotonic() - t0)
+    if record.env_steps < cfg.steps:  # a stop signal: the run checkpointed and returned early
+        print(f"stopped at {record.env_steps:,} env steps; the sweep resumes it", flush=True)
+        return _stopped(spec, record.env_steps, t0)
+    mark_done(folder, record)
     return summary(spec, "done", t0)
 
 
@@ -124,7 +127,7 @@ def run_group(group: SeedGroup) -> list[RunResult]:
 
 def _train_group(specs: list[RunSpec], t0: float) -> dict[str, RunResult]:
     from gisd.training.config import Config
-    from gisd.training.seed_batch import SeedBatch
+    from gisd.training.trainer import Trainer
 
     cfg = Config.from_dict(specs[0].config)
     seeds = [s.config["seed"] for s in specs]
@@ -138,26 +141,25 @@ def _train_group(specs: list[RunSpec], t0: float) -> dict[str, RunResult]:
             log.write(
                 f"--- {time.strftime('%Y-%m-%d %H:%M:%S')} trained in a seed batch: see {Path(specs[0].folder) / LOG}\n"
             )
-    try:
-        batch = SeedBatch(cfg, seeds, folders=[Path(s.folder) for s in specs], resume=True)
-    except UserError as exc:
-        if "different epochs" not in str(exc):
+    batch = Trainer(cfg, seeds=seeds, folders=[Path(s.folder) for s in specs], resume=True)
+    with ExitStack() as stack:
+        try:
+            stack.enter_context(batch)
+        except UserError as exc:
+            batch.close()
+            if "different epochs" not in str(exc):
+                raise
+            print(f"{exc}: training them one by one", flush=True)
+            return {s.name: _train(s, t0) for s in specs}
+        try:
+            batch.run()
+        except BaseException:
+            traceback.print_exc()
             raise
-        print(f"{exc}: training them one by one", flush=True)
-        return {s.name: _train(s, t0) for s in specs}
-    try:
-        batch.train()
-    except BaseException:
-        traceback.print_exc()
-        raise
-    finally:
-        batch.close()
     out = {}
-    for spec, run in zip(specs, batch.runs):
-        if run.cfg.seed in batch.failed:
-            out[spec.name] = RunResult(
-                spec.name, "failed", error=batch.failed[run.cfg.seed], seconds=time.monotonic() - t0
-            )
+    for spec, run in zip(specs, batch.records):
+        if run.stopped:
+            out[spec.name] = RunResult(spec.name, "failed", error=run.stopped, seconds=time.monotonic() - t0)
         elif run.env_steps < cfg.steps:
             out[spec.name] = _stopped(spec, run.env_steps, t0)
         else:
