@@ -352,7 +352,7 @@ def test_quadruped_goal_runs_over_a_pixel_skill_run(tmp_path):
     with ds:
         last = ds.run()[0]
     assert last["env_steps"] == 200 and "loss/critic" in last
-    assert set(ds.buffer.obs) == {"pixels", "goal"} and ds.buffer.obs["pixels"].dtype == np.uint8
+    assert set(ds.record.buffer.obs) == {"pixels", "goal"} and ds.record.buffer.obs["pixels"].dtype == np.uint8
     data = mirrored_goal_skills(ds, steps=1)
     np.testing.assert_allclose(data["goals_g"], data["goals"] * [1, -1])  # the mirrored goal
     assert data["z"].shape == data["z_g"].shape == (1, 4)

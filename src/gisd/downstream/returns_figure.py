@@ -98,5 +98,5 @@ def returns_figure(run: Downstream, transfer: dict) -> Path:
         f"{run.task.name} over {run.skills.config.algo} skills: {'equivariant' if run.equivariant else 'plain'} "
         f"high-level SAC, K = {run.cfg.k}"
     )
-    plot_downstream_returns(run.metrics.read(), transfer, path, title)
+    plot_downstream_returns(run.record.metrics.read(), transfer, path, title)
     return path

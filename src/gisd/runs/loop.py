@@ -193,7 +193,7 @@ class EpochLoop:
                 counted = self.count_epoch(active)
                 evaluations = self.evaluate([r for r in counted if self.evaluation_due(r)])
                 logged = self.log_rows(counted, collected, stats, evaluations, t0)
-                self.checkpoint_due(logged)
+                self.checkpoint_if_due(logged)
                 if self.signals["stop"]:
                     self.stopped_by = self.signals["stop"]
                     break
@@ -242,7 +242,7 @@ class EpochLoop:
         log_scalars(r.writer, r.out, row)
         r.last = row
 
-    def checkpoint_due(self, logged: list[SeedRecord]) -> None:
+    def checkpoint_if_due(self, logged: list[SeedRecord]) -> None:
         for r in logged:
             if r.epoch % self.cfg.checkpoint_every == 0 or r.epoch == self.total_epochs or self.signals["stop"]:
                 with writing(r.out / "tb"):
