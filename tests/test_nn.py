@@ -215,9 +215,10 @@ def test_size_mismatch_names_both_sizes_and_the_rep():
 
 
 # ---------------------------------------------------------------- the cache
-def test_cache_follows_optimizer_steps_and_no_grad_updates():
+@pytest.mark.parametrize("fused", [False, True])  # the fused kernel writes the weights without bumping versions
+def test_cache_follows_optimizer_steps_and_no_grad_updates(fused):
     net = EquivariantMLP(ANT_OBS, ANT_ACTION, hidden=(64, 64))
-    opt = torch.optim.Adam(net.parameters(), lr=1e-2)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-2, fused=fused)  # a plain optimiser: no hook of its own
     x = torch.randn(32, 29)
 
     def cached_matches_fresh():

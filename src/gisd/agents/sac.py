@@ -19,7 +19,6 @@ from contextlib import contextmanager
 
 import numpy as np
 import torch
-from torch.autograd.graph import increment_version
 
 from gisd.agents import losses
 from gisd.nn import tanh_gaussian_sample
@@ -44,23 +43,15 @@ def make_adam(params, lr: float, device: torch.device) -> torch.optim.Adam:
     """Adam with the fused kernel where torch has one (CPU, CUDA): one pass over all parameters instead of
     a loop of small ops per tensor, ~10x faster on 2×1024 networks on CPU. The same update rule.
 
-    The fused kernel writes the parameters without bumping their version counters, which is how an
-    equivariant layer knows its cached weights are stale (`gisd.nn.AssembledModule`): a hook bumps them
-    after every step.
+    (The fused kernel writes the parameters without bumping their version counters, which is how an
+    equivariant layer knows its cached weights are stale: `gisd.nn.cache` hooks every optimiser's step to bump
+    them.)
 
     The kernel steps a tensor in vector instructions and its last few numbers one at a time, which round
     differently: a seed batch's tensor of S members and the same tensor of one run alone can take the two paths.
     On AVX2 CPUs that happens from S = 4 for 2-number output biases (8 numbers to a vector), and the seeds then
     part from their single runs in the last digit (the README, on seed batching)."""
-    fused = torch.device(device).type in ("cpu", "cuda")
-    opt = torch.optim.Adam(params, lr=lr, fused=fused)
-    if fused:
-        opt.register_step_post_hook(_bump_versions)
-    return opt
-
-
-def _bump_versions(opt: torch.optim.Optimizer, args, kwargs) -> None:
-    increment_version([p for group in opt.param_groups for p in group["params"]])
+    return torch.optim.Adam(params, lr=lr, fused=torch.device(device).type in ("cpu", "cuda"))
 
 
 class Learner(torch.nn.Module):

@@ -4,8 +4,20 @@ from __future__ import annotations
 
 import torch
 from torch import nn
+from torch.autograd.graph import increment_version
+from torch.optim.optimizer import register_optimizer_step_post_hook
 
 from gisd.nn.precision import no_autocast
+
+
+def _bump_versions(opt: torch.optim.Optimizer, args, kwargs) -> None:
+    increment_version([p for group in opt.param_groups for p in group["params"]])
+
+
+# Every optimiser's step bumps its parameters' version counters, whatever kernel it runs: a fused kernel
+# (torch's `Adam(fused=True)`) writes them without, and the cache below would keep the stale weights. Hooked
+# once for all optimisers, so that no optimiser needs to know of the cache.
+register_optimizer_step_post_hook(_bump_versions)
 
 
 class AssembledModule(nn.Module):
@@ -14,11 +26,9 @@ class AssembledModule(nn.Module):
     Every pass reuses the last assembly while every parameter's version counter, storage, dtype and
     device are unchanged; a pass that needs a parameter gradient (grad mode on and a parameter requiring
     grad) gets it through `reattach` where the layer has one (`can_reattach`), else assembles afresh.
-    Optimizer steps, `load_state_dict`, `.to()`
-    and in-place updates under `torch.no_grad()` (e.g. `target.lerp_(online, tau)`) bump the version
-    and so invalidate the cache; writes through `.data` do not, nor do fused optimiser kernels (torch's
-    `Adam(fused=True)`): call `clear_cache()` after them, or bump the versions with
-    `torch.autograd.graph.increment_version` (as `gisd.agents.sac.make_adam` does).
+    Optimizer steps (any optimiser, fused kernels included: a step hook of this module bumps the versions),
+    `load_state_dict`, `.to()` and in-place updates under `torch.no_grad()` (e.g. `target.lerp_(online, tau)`)
+    bump the version and so invalidate the cache; writes through `.data` do not: call `clear_cache()` after them.
     """
 
     def __init__(self):
