@@ -17,6 +17,7 @@ from gisd.downstream.policy import HighLevelSAC
 from gisd.downstream.semi_mdp import SkillRun, rollout, unit_skill
 from gisd.downstream.tasks import TaskEnvs, episode_seeds, quadrant_label, quadrant_orbit
 from gisd.evaluation.statistics import permutation_p_value
+from gisd.runs import streams
 
 REFERENCES = ("random_skill", "stand_still")
 """What the high-level policy's returns are compared with, on the same episodes. `random_skill`: a unit skill
@@ -67,7 +68,7 @@ def evaluate(
 
     returns = []
     for b in range(math.ceil(episodes / n)):
-        obs = envs.reset(episode_seeds(seed + 7919 * b, n))
+        obs = envs.reset(episode_seeds(streams.episode_batch(seed, b), n))
         returns.extend(rollout(envs, low, choose, k, obs).returns.tolist())
     return np.asarray(returns[:episodes])
 

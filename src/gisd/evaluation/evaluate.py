@@ -23,9 +23,10 @@ from gisd.agents.methods import method_of
 from gisd.envs import declared
 from gisd.envs.vector import make_vector
 from gisd.errors import UserError
-from gisd.evaluation.coverage import coverage, dead_ends_reached, evaluation_skill_seed, region_coverage
+from gisd.evaluation.coverage import coverage, dead_ends_reached, region_coverage
 from gisd.evaluation.spaces import check_same_spaces, spaces_of
 from gisd.runs import checkpoint as ckpt
+from gisd.runs import streams
 from gisd.training.config import PRESETS, Config, default_preset_for
 
 EVAL_DIR = "eval"
@@ -102,7 +103,7 @@ def evaluation_seeds(cfg: Config, epoch: int, seed: int | None = None) -> tuple[
     """(skill seed, start-state seed): the trainer's evaluation seeds after `epoch` epochs, for the run's seed
     or another."""
     s = cfg.seed if seed is None else seed
-    return evaluation_skill_seed(s, epoch, cfg.eval_skill_draw), 20_000 + s
+    return streams.evaluation_skills(s, epoch, cfg.eval_skill_draw), streams.evaluation_starts(s)
 
 
 def rollout_skills(agent, env_name: str, z: np.ndarray, seed: int, deterministic: bool = True) -> dict[str, np.ndarray]:

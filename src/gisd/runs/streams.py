@@ -7,6 +7,7 @@
     evaluation starts        the start states of every skill evaluation           20_000 + s
     downstream evaluation    the episodes of every downstream evaluation          10_000 + s
     downstream transfer      the episodes of the final transfer evaluation        20_000 + s
+    episode batches          batch b of an evaluation's episodes from seed e      e + 7_919 · b
 
 Each purpose has its own stream, so evaluating never changes the training run, a resumed run draws what
 an uninterrupted one drew, and `gisd eval` of a checkpoint draws the trainer's evaluation. The skill and
@@ -19,6 +20,10 @@ from __future__ import annotations
 
 EPISODE_STRIDE = 1_000_003
 """Epoch e of seed s starts from s · EPISODE_STRIDE + e: distinct over seeds and epochs."""
+
+BATCH_STRIDE = 7_919
+"""An evaluation of more episodes than environments runs them in batches; batch b of the episodes of seed e
+starts from e + BATCH_STRIDE · b."""
 
 OFFSETS = {
     "evaluation skills": 10_000,
@@ -56,3 +61,7 @@ def downstream_evaluation(seed: int) -> int:
 
 def downstream_transfer(seed: int) -> int:
     return OFFSETS["downstream transfer"] + seed
+
+
+def episode_batch(seed: int, b: int) -> int:
+    return seed + BATCH_STRIDE * b

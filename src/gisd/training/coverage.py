@@ -9,14 +9,6 @@ from __future__ import annotations
 import numpy as np
 
 
-def evaluation_skill_seed(seed: int, epoch: int, draw: str = "fresh") -> int | list[int]:
-    """The seed of the evaluation skills after `epoch` epochs: fresh skills from the prior at every
-    evaluation (METRA's protocol), drawn from their own stream of (seed, epoch) so that evaluating never
-    changes the training run and `gisd eval` of a checkpoint draws the trainer's skills; or one fixed set
-    (`draw="fixed"`) for lower-variance curves."""
-    return 10_000 + seed if draw == "fixed" else [10_000 + seed, epoch]
-
-
 def visited_cells(xy: np.ndarray, cell: float = 1.0) -> set[tuple[int, int]]:
     """Distinct cells visited by points xy (..., 2)."""
     pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
