@@ -13,6 +13,10 @@ def skill_reward(phi_s: torch.Tensor, phi_next: torch.Tensor, z: torch.Tensor) -
     return ((phi_next - phi_s) * z).sum(-1)
 
 
+CONSTRAINTS = ("mean", "sum")
+"""How ‖φ(s′) − φ(s)‖² is reduced over the latent dims: a mean (METRA's code) or a sum (the papers)."""
+
+
 def constraint_penalty(phi_s: torch.Tensor, phi_next: torch.Tensor, slack: float, reduce: str = "mean") -> torch.Tensor:
     # min(ε, 1 − ‖φ(s') − φ(s)‖²), the squared norm as a mean over latent dims (METRA's code) or a sum (the papers)
     sq = (phi_next - phi_s) ** 2

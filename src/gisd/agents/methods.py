@@ -45,7 +45,7 @@ from gisd.agents.networks import (
     orbit_averaged_statistics,
     twin_critic,
 )
-from gisd.agents.pe_sac import PartialActor, PartialCritic, first_twin_gate
+from gisd.agents.pe_sac import PartialActor, PartialCritic, free_actor_loss
 from gisd.agents.skill_discovery import SkillAgent
 from gisd.errors import UserError
 from gisd.groups import FourierSpace, Representation
@@ -53,13 +53,21 @@ from gisd.groups import FourierSpace, Representation
 
 # ------------------------------------------------------------------ SAC variants
 class SacVariant:
-    """How the actor and the twin critics treat the symmetry. `symmetric` variants read the observation
-    through its representation and take ρ_obs ⊕ ρ_Z (⊕ ρ_A for the critics) as their input representation."""
+    """How the actor and the twin critics treat the symmetry: what they read (`symmetric` variants read the
+    observation through its representation, with ρ_obs ⊕ ρ_Z (⊕ ρ_A for the critics) as their input
+    representation), how they are built, and what the actor step trains beside the actor (`extra_actor_loss`)."""
 
     name: ClassVar[str]
     symmetric: ClassVar[bool] = True
-    fields: ClassVar[tuple[str, ...]] = ()
-    """Config fields this variant reads (beyond the networks' widths and style)."""
+
+    def actor(self, trunk, skill, action, hidden, cfg, style) -> SkillActor:
+        """π(a | s, z) over `trunk`; `skill` and `action` are (size, representation) of z and a."""
+        in_rep = input_representation(ACTOR_INPUTS, obs=trunk.out_rep, skill=skill[1])
+        return SkillActor(trunk, self.actor_head(in_rep, action[1], hidden, cfg, style))
+
+    def critic(self, trunk, skill, action, hidden, cfg, style) -> SkillCritic:
+        in_rep = input_representation(CRITIC_INPUTS, obs=trunk.out_rep, skill=skill[1], action=action[1])
+        return SkillCritic(trunk, self.critic_head(in_rep, hidden, cfg, style))
 
     def actor_head(self, in_rep: Representation, action_rep: Representation, hidden, cfg, style) -> nn.Module:
         raise NotImplementedError
@@ -67,8 +75,12 @@ class SacVariant:
     def critic_head(self, in_rep: Representation, hidden, cfg, style) -> nn.Module:
         raise NotImplementedError
 
-    def connect(self, actor: SkillActor, critic: SkillCritic, obs_shape) -> None:
-        """Wire the actor to the critic after both are built (PE-SAC's actor reads the critic's gate)."""
+    def check_observations(self, obs_shape) -> None:
+        """Refuse observations the variant cannot read (ValueError)."""
+
+    def extra_actor_loss(self, agent, x, alpha) -> torch.Tensor | float:
+        """The loss of further policies trained in the actor step beside the actor (critics frozen)."""
+        return 0.0
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
@@ -86,6 +98,14 @@ class Plain(SacVariant):
     name = "plain"
     symmetric = False
 
+    def actor(self, trunk, skill, action, hidden, cfg, style):
+        size = input_size(ACTOR_INPUTS, obs=trunk.out_dim, skill=skill[0])
+        return SkillActor(trunk, PlainActor(size, action[0], hidden, style))
+
+    def critic(self, trunk, skill, action, hidden, cfg, style):
+        size = input_size(CRITIC_INPUTS, obs=trunk.out_dim, skill=skill[0], action=action[0])
+        return SkillCritic(trunk, PlainCritic(size, hidden, style))
+
 
 class Equivariant(SacVariant):
     """Equivariant SAC: π(g·a | g·s, g·z) = π(a | s, z), Q(g·s, g·z, g·a) = Q(s, z, a)."""
@@ -101,10 +121,10 @@ class Equivariant(SacVariant):
 
 class Partial(SacVariant):
     """PE-SAC: the equivariant networks mixed pointwise with unconstrained ones by a learned symmetry-breaking
-    gate (`gisd.agents.pe_sac`); it starts as Equivariant SAC."""
+    gate (`gisd.agents.pe_sac`); it starts as Equivariant SAC. Its actor reads the gate of the critic it is
+    trained with (`PartialActor.attach`, called by the agent), and its free actor trains beside it."""
 
     name = "partial"
-    fields = ("partial_free_hidden", "partial_gate_tolerance")
 
     def actor_head(self, in_rep, action_rep, hidden, cfg, style):
         return PartialActor(in_rep, action_rep, hidden, free_hidden=tuple(cfg.partial_free_hidden), style=style)
@@ -113,10 +133,13 @@ class Partial(SacVariant):
         free = tuple(cfg.partial_free_hidden)
         return PartialCritic(in_rep, hidden, free_hidden=free, tolerance=cfg.partial_gate_tolerance, style=style)
 
-    def connect(self, actor, critic, obs_shape):
+    def check_observations(self, obs_shape):
         if len(obs_shape) != 1:
             raise ValueError("PE-SAC (policy 'partial') needs vector observations: its actor reads the critic's gate")
-        actor.head.follow(first_twin_gate(critic))
+
+    def extra_actor_loss(self, agent, x, alpha):
+        """The free actor on its own SAC loss, against the free critics."""
+        return free_actor_loss(agent, x, alpha)
 
 
 POLICIES: dict[str, SacVariant] = {v.name: v for v in (Equivariant(), Partial(), Plain())}
@@ -131,9 +154,6 @@ class Method:
     equivariant_phi: ClassVar[bool]
     baseline: ClassVar[bool] = False
     """The method every other one is compared against (METRA)."""
-    normalisation: ClassVar[str]
-    """How the method normalises observations where the environment ships statistics (Ant): `preset` (METRA's
-    code) or `orbit` (the same statistics averaged over the group orbits, the equivariant choice)."""
     fields: ClassVar[tuple[str, ...]]
     """Config fields this method reads (the others are shared by all methods)."""
     policy: SacVariant = Plain()
@@ -184,24 +204,10 @@ class Method:
         phi_rep = skill_rep if self.equivariant_phi else None
         phi = Phi(trunk(self.equivariant_phi), skill_dim, hidden, phi_rep, style)
 
-        def actor():
-            t = trunk(policy.symmetric)
-            if not policy.symmetric:
-                size = input_size(ACTOR_INPUTS, obs=t.out_dim, skill=skill_dim)
-                return SkillActor(t, PlainActor(size, action_dim, hidden, style))
-            in_rep = input_representation(ACTOR_INPUTS, obs=t.out_rep, skill=skill_rep)
-            return SkillActor(t, policy.actor_head(in_rep, symmetry.action_rep, hidden, cfg, style))
-
-        def critic():
-            t = trunk(policy.symmetric)
-            if not policy.symmetric:
-                size = input_size(CRITIC_INPUTS, obs=t.out_dim, skill=skill_dim, action=action_dim)
-                return SkillCritic(t, PlainCritic(size, hidden, style))
-            in_rep = input_representation(CRITIC_INPUTS, obs=t.out_rep, skill=skill_rep, action=symmetry.action_rep)
-            return SkillCritic(t, policy.critic_head(in_rep, hidden, cfg, style))
-
-        pi, q = actor(), twin_critic(critic)
-        policy.connect(pi, q, obs_shape)
+        skill, action = (skill_dim, skill_rep), (action_dim, symmetry.action_rep if symmetry is not None else None)
+        policy.check_observations(obs_shape)
+        pi = policy.actor(trunk(policy.symmetric), skill, action, hidden, cfg, style)
+        q = twin_critic(lambda: policy.critic(trunk(policy.symmetric), skill, action, hidden, cfg, style))
         return phi, pi, q
 
 
@@ -212,7 +218,6 @@ class Metra(Method):
     name = "metra"
     equivariant_phi = False
     baseline = True
-    normalisation = "preset"
     fields = ("skill_dim",)
 
     def __post_init__(self):
@@ -226,13 +231,10 @@ class Gisd(Method):
 
     name = "gisd"
     equivariant_phi = True
-    normalisation = "orbit"
     fields = ("policy", "irreps")
     policy: SacVariant = Equivariant()
 
     def skill_space(self, symmetry, irreps: str) -> FourierSpace:
-        if symmetry is None:
-            raise UserError("GISD needs an environment that declares a symmetry")
         try:
             return FourierSpace.from_spec(symmetry.group, irreps or symmetry.skill_irreps)
         except ValueError as exc:
@@ -273,8 +275,8 @@ def method_named(algo: str, policy: str = "equivariant") -> Method:
 def skill_space(cfg, symmetry) -> FourierSpace | None:
     """The config's skill space: GISD's Fourier space of the frequency mask, or None for METRA."""
     method = method_of(cfg)
-    if method.equivariant_phi and symmetry is None:
-        raise UserError(f"GISD needs an environment that declares a symmetry; {cfg.env} declares none")
+    if method.needs_symmetry and symmetry is None:  # the one check: every agent and skill space comes here
+        raise UserError(f"{method.label(cfg)} needs an environment that declares a symmetry; {cfg.env} declares none")
     return method.skill_space(symmetry, cfg.irreps)
 
 
@@ -296,8 +298,6 @@ def build_agent(cfg, obs_shape, action_dim: int, symmetry, device: torch.device)
     """The skill agent of a config: the method's networks and the shared objective."""
     method = method_of(cfg)
     space = skill_space(cfg, symmetry)
-    if method.needs_symmetry and symmetry is None:
-        raise UserError(f"an {method.policy.name} policy needs an environment that declares a symmetry")
     phi, actor, critic = method.networks(cfg, obs_shape, action_dim, symmetry, space, normalizer_stats(cfg, symmetry))
     return SkillAgent(
         phi,
@@ -306,6 +306,7 @@ def build_agent(cfg, obs_shape, action_dim: int, symmetry, device: torch.device)
         action_dim=action_dim,
         skill_dim=method.skill_dim(cfg, space),
         **cfg.sac_arguments(action_dim),
+        variant=method.policy,
         dual_lam_init=cfg.dual_lam_init,
         dual_slack=cfg.dual_slack,
         constraint=cfg.constraint,

@@ -166,7 +166,14 @@ class Phi(nn.Module):
 
 
 # ------------------------------------------------------------------ actors
-class PlainActor(nn.Module):
+class ActorHead(nn.Module):
+    """x = (features, skill) -> (μ, log σ) of the action."""
+
+    def attach(self, critic) -> None:
+        """Read the critic the actor is trained with, where the actor follows it (PE-SAC's gate)."""
+
+
+class PlainActor(ActorHead):
     """METRA's policy: a two-headed MLP, mean and log-std heads on a shared trunk (`NetworkStyle`)."""
 
     def __init__(self, in_dim: int, action_dim: int, hidden, style: NetworkStyle = METRA_STYLE):
@@ -182,16 +189,12 @@ class PlainActor(nn.Module):
         h = self.trunk(x)
         return self.mean_head(h), bound_log_std(self.log_std_head(h), self.log_std_mode)
 
-    def extra_policies(self, x):
-        """Further policies trained on the SAC actor loss beside the acting one (PE-SAC's free actor)."""
-        return []
 
-
-class EquivariantActor(PlainActor):
+class EquivariantActor(ActorHead):
     """π(g·a | g·s, g·z) = π(a | s, z): the mean moves by ρ_A, the log-std by |ρ_A|."""
 
     def __init__(self, in_rep: Representation, action_rep: Representation, hidden, style: NetworkStyle = METRA_STYLE):
-        nn.Module.__init__(self)
+        super().__init__()
         init, out_init = style.inits("actor")
         self.net = EquivariantGaussianPolicy(
             in_rep,
@@ -213,11 +216,10 @@ def td_error(q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return 0.5 * ((q - target) ** 2).mean(-1)
 
 
-class PlainCritic(nn.Module):
-    def __init__(self, in_dim: int, hidden, style: NetworkStyle = METRA_STYLE):
-        super().__init__()
-        init, out_init = style.inits("critic")
-        self.net = mlp(in_dim, 1, hidden, init=init, out_init=out_init)
+class CriticHead(nn.Module):
+    """Q(x) of a network `net` with one output; its loss is the TD error."""
+
+    net: nn.Module
 
     def forward(self, x):
         return self.net(x).squeeze(-1)
@@ -226,11 +228,18 @@ class PlainCritic(nn.Module):
         return td_error(self(x), target)
 
 
-class InvariantCritic(PlainCritic):
+class PlainCritic(CriticHead):
+    def __init__(self, in_dim: int, hidden, style: NetworkStyle = METRA_STYLE):
+        super().__init__()
+        init, out_init = style.inits("critic")
+        self.net = mlp(in_dim, 1, hidden, init=init, out_init=out_init)
+
+
+class InvariantCritic(CriticHead):
     """Q(g·s, g·z, g·a) = Q(s, z, a): an equivariant trunk ending in group pooling."""
 
     def __init__(self, in_rep: Representation, hidden, style: NetworkStyle = METRA_STYLE):
-        nn.Module.__init__(self)
+        super().__init__()
         init, out_init = style.inits("critic")
         self.net = InvariantMLP(in_rep, 1, hidden=hidden, init=init, out_init=out_init)
 
@@ -302,8 +311,8 @@ class SkillActor(nn.Module):
     def forward(self, obs, z):
         return self.head(self.inputs(obs, z))
 
-    def extra_policies(self, obs, z):
-        return self.head.extra_policies(self.inputs(obs, z))
+    def attach(self, critic) -> None:
+        self.head.attach(critic)
 
 
 class SkillCritic(nn.Module):
@@ -331,7 +340,3 @@ class SkillCritic(nn.Module):
     def td_loss(self, obs, z, a, target):
         """½ E[(Q_e − y)²] of each member e (PE-SAC: its whole critic loss), (2,) or (2S,) for seed-batched runs."""
         return self.head.td_loss(self.inputs(obs, z, a), self.to_twins(target))
-
-    def free_value(self, obs, z, a):
-        """The unconstrained critic that an actor's extra policies are trained against (PE-SAC)."""
-        return self.head.free_value(self.inputs(obs, z, a))

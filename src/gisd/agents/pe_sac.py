@@ -25,8 +25,10 @@ import numpy as np
 import torch
 from torch import nn
 
+from gisd.agents import losses
 from gisd.agents.networks import (
     METRA_STYLE,
+    ActorHead,
     EquivariantActor,
     InvariantCritic,
     NetworkStyle,
@@ -67,9 +69,10 @@ def gate_target(discrepancy_sq: torch.Tensor, noise: torch.Tensor | float) -> to
     return discrepancy_sq / (discrepancy_sq + noise + 1e-8)
 
 
-class PartialActor(PlainActor):
+class PartialActor(ActorHead):
     """PE-SAC actor: μ = (1 - λ_π) μ_eq + λ_π μ_free, the same mix for the log-std, with λ_π read off the
-    critic's gate at the equivariant actor's action (see the module docstring)."""
+    critic's gate at the equivariant actor's action (see the module docstring). Composed of an equivariant
+    actor and a free one, not one of either."""
 
     def __init__(
         self,
@@ -79,18 +82,18 @@ class PartialActor(PlainActor):
         free_hidden=(256, 256),
         style: NetworkStyle = METRA_STYLE,
     ):
-        nn.Module.__init__(self)
+        super().__init__()
         self.equivariant = EquivariantActor(in_rep, action_rep, hidden, style)
         self.free = PlainActor(in_rep.size, action_rep.size, free_hidden, style)
-        self._critic_gate = None  # set by `follow`; kept out of this module's parameters
+        self._critic_gate = None  # set by `attach`; kept out of this module's parameters
 
-    def follow(self, critic_gate) -> None:
-        """Use critic_gate(x, a) -> λ (the PE-SAC critic's gate) as this actor's gate."""
-        self._critic_gate = [critic_gate]
+    def attach(self, critic: SkillCritic) -> None:
+        """Follow the PE-SAC critic's gate: each run's first twin's (`first_twin_gate`)."""
+        self._critic_gate = [first_twin_gate(critic)]
 
     def gate(self, x, mean_eq):
         if self._critic_gate is None:
-            raise RuntimeError("PartialActor needs the critic's gate: call follow(critic_gate) first")
+            raise RuntimeError("PartialActor needs the critic's gate: attach(critic) first")
         gate_fn = self._critic_gate[0]
         # the gate lives in the critic: evaluate it in the critic's precision (a float64 copy of this actor,
         # as the orbit evaluation makes, still reads the float32 critic's gate)
@@ -102,9 +105,6 @@ class PartialActor(PlainActor):
         m_free, s_free = self.free(x)
         lam = self.gate(x, m_eq)
         return (1 - lam) * m_eq + lam * m_free, (1 - lam) * s_eq + lam * s_free
-
-    def extra_policies(self, x):
-        return [self.free(x)]
 
 
 class PartialCritic(nn.Module):
@@ -142,9 +142,6 @@ class PartialCritic(nn.Module):
         lam = self.gate(x).detach()
         return (1 - lam) * self.invariant(x) + lam * self.free(x)
 
-    def free_value(self, x):
-        return self.free(x)
-
     def td_loss(self, x, target):
         # every term per member (the last axis is the batch)
         q_free = self.free(x)
@@ -175,3 +172,13 @@ def first_twin_gate(critic: SkillCritic):
         return torch.stack([torch.sigmoid(pair).squeeze(-1)[0] for pair in logit.unflatten(0, (critic.seeds, 2))])
 
     return gate
+
+
+def free_actor_loss(agent, x, alpha) -> torch.Tensor:
+    """PE-SAC's free actor on its own SAC loss, against the free critics (the min of the twins), trained in the
+    actor step beside the mixture (see the module docstring)."""
+    obs, z = x
+    mean, log_std = agent.actor.head.free(agent.actor.inputs(obs, z))
+    a, log_prob = agent.sample(mean, log_std)
+    q = agent.twin_min(agent.critic.head.free(agent.critic.inputs(obs, z, a)))
+    return losses.actor_loss(q, log_prob, alpha)

@@ -21,7 +21,6 @@ import numpy as np
 import torch
 
 from gisd.agents.networks import MemberTrunks, SkillCritic
-from gisd.agents.pe_sac import first_twin_gate
 from gisd.agents.skill_discovery import SkillAgent
 from gisd.nn.members import stack_members
 
@@ -53,11 +52,10 @@ def stack_agents(agents: list[SkillAgent]) -> SkillAgent:
         dual_slack=first.dual_slack,
         constraint=first.constraint,
         device=first.device,
+        variant=first.variant,
         precision=first.precision,
         seeds=len(agents),
     )
-    if hasattr(batched.actor.head, "follow"):  # PE-SAC: each seed's actor follows its own first twin's gate
-        batched.actor.head.follow(first_twin_gate(batched.critic))
     batched.load_training_state(_stack_states([a.training_state() for a in agents], batched.training_state()))
     return batched
 

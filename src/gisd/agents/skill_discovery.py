@@ -44,12 +44,15 @@ class SkillAgent(SoftActorCritic):
         dual_slack: float,
         constraint: str,
         device: torch.device,
+        variant,
         precision: str = "fp32",
         seeds: int | None = None,
     ):
         super().__init__(
             actor, critic, discount=discount, tau=tau, alpha_init=alpha_init, target_entropy=target_entropy, seeds=seeds
         )
+        self.variant = variant  # the SAC variant (`gisd.agents.methods.SacVariant`) the networks were built by
+        actor.attach(critic)  # the actor may follow the critic it trains with (PE-SAC's gate)
         if precision not in PRECISIONS:
             raise ValueError(f"unknown precision {precision!r}; valid: {', '.join(PRECISIONS)}")
         self.precision = precision
@@ -132,14 +135,8 @@ class SkillAgent(SoftActorCritic):
         }
 
     def extra_actor_loss(self, x, alpha):
-        """PE-SAC: its free actor on its own SAC loss, against the free critics."""
-        obs, z = x
-        loss = 0.0
-        for m, s in self.actor.extra_policies(obs, z):
-            a_k, lp_k = self.sample(m, s)
-            q_k = self.twin_min(self.critic.free_value(obs, z, a_k))
-            loss = loss + losses.actor_loss(q_k, lp_k, alpha)
-        return loss
+        """What the SAC variant trains beside the actor (PE-SAC: its free actor): the variant's to say."""
+        return self.variant.extra_actor_loss(self, x, alpha)
 
     def phi_pair(self, obs, next_obs):
         """φ(s), φ(s′) in one forward pass (one larger matmul), always in float32: their difference is the

@@ -54,6 +54,8 @@ def register(sub) -> None:
 
 def add_training_options(p) -> None:
     """The options that set the downstream config's fields."""
+    from gisd.downstream.run import HIGH_LEVELS
+
     p.add_argument("--steps", type=_positive_int, help="low-level environment steps of training (default 100,000)")
     p.add_argument("--k", type=_positive_int, help="low-level steps per high-level step (default 25)")
     p.add_argument("--seed", type=_seed)
@@ -68,7 +70,7 @@ def add_training_options(p) -> None:
     p.add_argument(
         "--high-level",
         dest="high_level",
-        choices=["auto", "equivariant", "plain"],
+        choices=HIGH_LEVELS,
         help="auto (default): equivariant over equivariant GISD skills, plain SAC otherwise",
     )
     p.add_argument("--device", help="auto (default), cpu, cuda, cuda:N")

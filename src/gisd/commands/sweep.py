@@ -11,6 +11,9 @@ from gisd.errors import UserError
 
 
 def register(sub) -> None:
+    from gisd.agents.methods import METHODS, POLICIES
+    from gisd.agents.skill_discovery import PRECISIONS
+
     p = sub.add_parser(
         "sweep",
         help="train every (algorithm, seed) of an environment, locally or on a Ray cluster, and plot "
@@ -20,14 +23,14 @@ def register(sub) -> None:
         "finished runs and resumes the others from their checkpoints. Exit code 1 if any run failed.",
     )
     p.add_argument("--env", required=True, help="environment short name (arena, ant, quadruped, …)")
-    p.add_argument("--algos", nargs="+", choices=["metra", "gisd"], default=["metra", "gisd"])
+    p.add_argument("--algos", nargs="+", choices=list(METHODS), default=list(METHODS))
     p.add_argument("--seeds", nargs="+", type=_seed, default=[0, 1, 2, 3], metavar="SEED")
     p.add_argument("--steps", type=_positive_int, help="total environment steps of each run (default: the preset's)")
     p.add_argument("--out", type=Path, required=True, help="the sweep's folder")
-    p.add_argument("--policy", choices=["equivariant", "partial", "plain"], help="GISD's SAC variant")
+    p.add_argument("--policy", choices=list(POLICIES), help="GISD's SAC variant")
     p.add_argument("--irreps", help="frequency mask of GISD skills, e.g. rot1")
     p.add_argument("--device", help="auto (default), cpu, cuda, cuda:N")
-    p.add_argument("--precision", choices=["fp32", "bf16"], help="update-step matmuls of every run (default fp32)")
+    p.add_argument("--precision", choices=PRECISIONS, help="update-step matmuls of every run (default fp32)")
     p.add_argument(
         "--set",
         dest="overrides",

@@ -20,6 +20,8 @@ def register(sub) -> None:
         description="Train a skill-discovery run. Options left out come from the preset "
         f"(default {DEFAULT_PRESET}, or ENV-ALGO when --env/--algo are given).",
     )
+    from gisd.agents.methods import METHODS, POLICIES
+    from gisd.agents.skill_discovery import PRECISIONS
     from gisd.training.config import PRESETS
 
     p.add_argument("--preset", help=", ".join(PRESETS))
@@ -27,8 +29,8 @@ def register(sub) -> None:
         "--env",
         help="environment short name (arena, maze, ant, quadruped, …), a Gymnasium id, or package.module:Class of your own",
     )
-    p.add_argument("--algo", choices=["metra", "gisd"])
-    p.add_argument("--policy", choices=["equivariant", "partial", "plain"], help="GISD's SAC variant")
+    p.add_argument("--algo", choices=list(METHODS))
+    p.add_argument("--policy", choices=list(POLICIES), help="GISD's SAC variant")
     p.add_argument("--irreps", help="frequency mask of GISD skills, e.g. rot1, trivial, 'trivial,flip,trivial,flip'")
     p.add_argument("--steps", type=_positive_int, help="total environment steps")
     which = p.add_mutually_exclusive_group()
@@ -45,7 +47,7 @@ def register(sub) -> None:
     p.add_argument("--device", help="auto (default), cpu, cuda, cuda:N")
     p.add_argument(
         "--precision",
-        choices=["fp32", "bf16"],
+        choices=PRECISIONS,
         help="update-step matmuls: fp32 (default) or bf16 autocast (GPUs, CPUs with AMX/AVX-512 BF16)",
     )
     p.add_argument(

@@ -40,6 +40,9 @@ from gisd.runs.config import RunConfig, check_positive
 from gisd.runs.device import resolve_device
 from gisd.runs.loop import EpochLoop, SeedRecord
 
+HIGH_LEVELS = ("auto", "equivariant", "plain")
+"""The high-level policy: equivariant over equivariant GISD skills and plain otherwise (`auto`), or either."""
+
 
 @dataclass
 class DownstreamConfig(RunConfig):
@@ -82,8 +85,8 @@ class DownstreamConfig(RunConfig):
     def validate(self) -> None:
         super().validate()
         task_named(self.task)
-        if self.high_level not in ("auto", "equivariant", "plain"):
-            raise UserError(f"unknown high_level {self.high_level!r}; valid: auto, equivariant, plain")
+        if self.high_level not in HIGH_LEVELS:
+            raise UserError(f"unknown high_level {self.high_level!r}; valid: {', '.join(HIGH_LEVELS)}")
         if self.goal_quadrant not in (0, 1, 2, 3, 4):
             raise UserError(f"goal_quadrant must be 0 (everywhere) or 1-4, got {self.goal_quadrant}")
         check_positive(self, ("k", "eval_episodes", "transfer_episodes", "torch_threads"))

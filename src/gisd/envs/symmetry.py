@@ -22,7 +22,7 @@ force, symmetric under quarter turns of the plane:
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -58,7 +58,6 @@ class Symmetry:
     obs_transform: Callable[[GroupElement, np.ndarray], np.ndarray] | None = None
     skill_irreps: str = "rot1"
     xy_rep: Representation | None = None
-    extra: dict = field(default_factory=dict)
     obs_groups: dict[str, Sequence[int] | slice] | None = None
     state_groups: dict[str, Sequence[int] | slice] | None = None
     obs_tol: float | None = None

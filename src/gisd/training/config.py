@@ -10,18 +10,26 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from gisd.agents.losses import CONSTRAINTS
+from gisd.agents.networks import ACTIVATIONS, NETWORK_INITS
+from gisd.agents.skill_discovery import PRECISIONS
+from gisd.envs.statistics import SOURCES
 from gisd.errors import UserError
+from gisd.nn.policy import LOG_STDS
 from gisd.runs.config import RunConfig, RunSettings, SacSettings, check_positive, check_widths
 
 CHOICES: dict[str, tuple[str, ...]] = {
     "normalize_obs": ("none", "preset", "orbit"),
-    "obs_stats": ("official", "recomputed"),
-    "actor_activation": ("tanh", "relu"),
-    "init": ("xavier", "torch"),
-    "log_std": ("clamp", "squash"),
+    "obs_stats": SOURCES,
+    "actor_activation": tuple(ACTIVATIONS),
+    "init": NETWORK_INITS,
+    "log_std": LOG_STDS,
     "eval_skill_draw": ("fresh", "fixed"),
+    "constraint": CONSTRAINTS,
+    "precision": PRECISIONS,
 }
-"""The valid values of the string fields that name a choice (the method's own are checked beside them)."""
+"""The valid values of the string fields that name a choice, each read from the module that gives the choice
+its meaning where one does (the method's own, `algo` and `policy`, are checked by `gisd.agents.methods`)."""
 
 
 ARCHITECTURE_FIELDS = ("actor_activation", "init", "log_std", "terminal_last_step", "obs_stats", "eval_skill_draw")
@@ -145,10 +153,6 @@ class Config(EvaluationSettings, ExecutionSettings, NetworkSettings, MethodSetti
         self._check_method()
 
     def _check_choices(self) -> None:
-        if self.constraint not in ("mean", "sum"):
-            raise UserError(f"unknown constraint {self.constraint!r}; valid: mean, sum")
-        if self.precision not in ("fp32", "bf16"):
-            raise UserError(f"unknown precision {self.precision!r}; valid: fp32, bf16")
         for name, valid in CHOICES.items():
             if getattr(self, name) not in valid:
                 raise UserError(f"unknown {name} {getattr(self, name)!r}; valid: {', '.join(valid)}")
