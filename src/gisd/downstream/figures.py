@@ -30,6 +30,7 @@ from gisd.downstream.tasks import TaskEnvs, episode_seeds, stack_obs
 from gisd.envs import make
 from gisd.errors import UserError
 from gisd.runs import checkpoint as ckpt
+from gisd.runs import streams
 
 INVARIANT_COLOUR, EQUIVARIANT_COLOUR = "tab:blue", "tab:orange"
 
@@ -49,7 +50,7 @@ def mirrored_goal_skills(run: Downstream, steps: int = 4, seed: int = 0) -> dict
     g = symmetry.group.generators[0]
     envs = TaskEnvs(run.task, 2)
     try:
-        start = episode_seeds(30_000 + seed, 1)[0]
+        start = episode_seeds(streams.figure_starts(seed), 1)[0]
         envs.reset([start, start])  # the same start state twice
         goals = run.task.goals(envs.envs[0].unwrapped)
         goals_g = symmetry.xy_rep.apply(g, goals)
@@ -170,11 +171,13 @@ def goal_pair_skills(choose, task, space, pairs: int = 64, seed: int = 0) -> dic
         symmetry = u.symmetry
         g = symmetry.group.generators[0]
         goals = []
-        for s in episode_seeds(40_000 + seed, 2 * pairs):  # the task's own goal distribution, all quadrants
+        for s in episode_seeds(
+            streams.figure_goals(seed), 2 * pairs
+        ):  # the task's own goal distribution, all quadrants
             env.reset(seed=int(s))
             goals.append(task.current_goal(u))
         goals, goals_other = np.asarray(goals[:pairs]), np.asarray(goals[pairs:])
-        env.reset(seed=int(episode_seeds(30_000 + seed, 1)[0]))
+        env.reset(seed=int(episode_seeds(streams.figure_starts(seed), 1)[0]))
         start = stack_obs([invariant_start(env)] * pairs)
     finally:
         env.close()

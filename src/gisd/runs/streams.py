@@ -8,10 +8,13 @@
     downstream evaluation    the episodes of every downstream evaluation          10_000 + s
     downstream transfer      the episodes of the final transfer evaluation        20_000 + s
     episode batches          batch b of an evaluation's episodes from seed e      e + 7_919 · b
+    figure starts            the start state of the downstream skill figures      30_000 + s
+    figure goals             the goals of the figures' goal pairs                 40_000 + s
 
 Each purpose has its own stream, so evaluating never changes the training run, a resumed run draws what
 an uninterrupted one drew, and `gisd eval` of a checkpoint draws the trainer's evaluation. The skill and
-downstream runs are separate runs, so their offsets may coincide. The networks' initial weights come from
+downstream runs are separate runs, so their offsets may coincide. `seed` in the figures' rows is the
+figure's own seed argument. The networks' initial weights come from
 `torch.manual_seed(s)`, and the updates' batches and training skills from the run's numpy generator
 `default_rng(s)` (`gisd.runs.loop.SeedRecord`).
 """
@@ -30,6 +33,8 @@ OFFSETS = {
     "evaluation starts": 20_000,
     "downstream evaluation": 10_000,
     "downstream transfer": 20_000,
+    "figure starts": 30_000,
+    "figure goals": 40_000,
 }
 
 
@@ -65,3 +70,11 @@ def downstream_transfer(seed: int) -> int:
 
 def episode_batch(seed: int, b: int) -> int:
     return seed + BATCH_STRIDE * b
+
+
+def figure_starts(seed: int) -> int:
+    return OFFSETS["figure starts"] + seed
+
+
+def figure_goals(seed: int) -> int:
+    return OFFSETS["figure goals"] + seed
