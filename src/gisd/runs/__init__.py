@@ -7,7 +7,8 @@
 - `metrics`: metrics.csv and TensorBoard, trimmed back to the checkpoint on resume;
 - `provenance`: provenance.json, what made the run;
 - `device`: the device a run computes on;
-- `loop`: the epoch loop, with its stop signals and checkpoint cadence.
+- `streams`: the random streams a run seeds its episodes and evaluations from, one table;
+- `loop`: the epoch loop over one record per seed, with its stop signals and checkpoint cadence.
 """
 
 from gisd.runs.lock import RunLock, hold

@@ -105,8 +105,12 @@ class SeedRecord:
             self.generator.set_state(state["torch_rng"])
             return
         torch.set_rng_state(state["torch_rng"])
-        if self.generator is not None and "torch_generator" in state:
+        if self.generator is None:
+            return
+        if "torch_generator" in state:
             self.generator.set_state(state["torch_generator"])
+        elif len(state.get("cuda_rng") or ()) > (i := self.generator.device.index or 0):
+            self.generator.set_state(state["cuda_rng"][i])  # a run that drew its noise from the device's global stream
 
 
 class EpochLoop:
@@ -289,14 +293,18 @@ class EpochLoop:
 
     # ---------------------------------------------------------------- folders and checkpoints
     def __enter__(self):
-        """Take each seed's lock, then create its folder or restore its run."""
         try:
-            for r in self.records:
-                self.open_folder(r)
-        except BaseException:
+            self.open()
+        except BaseException:  # refused: nothing of the run stays open, and no folder it created stays empty
             self.release(abandon=True)
+            self.close()
             raise
         return self
+
+    def open(self) -> None:
+        """Take each seed's lock, then create its folder or restore its run."""
+        for r in self.records:
+            self.open_folder(r)
 
     def __exit__(self, *exc) -> None:
         self.close()

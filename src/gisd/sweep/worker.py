@@ -145,8 +145,7 @@ def _train_group(specs: list[RunSpec], t0: float) -> dict[str, RunResult]:
     with ExitStack() as stack:
         try:
             stack.enter_context(batch)
-        except UserError as exc:
-            batch.close()
+        except UserError as exc:  # (refused on entering, the batch has closed)
             if "different epochs" not in str(exc):
                 raise
             print(f"{exc}: training them one by one", flush=True)

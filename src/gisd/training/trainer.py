@@ -98,6 +98,8 @@ class Trainer(Rollouts, EpochLoop):
 
     def __init__(self, cfg: Config, out=None, *, seeds=None, folders=None, resume: bool = False):
         cfg.validate()
+        if out is None and folders is None:
+            raise ValueError("Trainer takes a run folder (out) or the seeds' folders")
         self.root = Path(out) if seeds is not None and folders is None else None
         seeds = [cfg.seed] if seeds is None else list(seeds)
         check_seed_set(seeds)
@@ -156,24 +158,21 @@ class Trainer(Rollouts, EpochLoop):
         return records, agents
 
     # ---------------------------------------------------------------- folders and checkpoints
-    def __enter__(self):
+    def open(self) -> None:
+        """The seeds' folders (`EpochLoop.open`), refused where a resume finds another seed set or the seeds
+        at different epochs; a group's seed record written."""
         if self.root is not None:
             self._check_seed_record()
-        super().__enter__()
-        try:
-            epochs = {r.epoch for r in self.records}
-            if len(epochs) > 1:
-                at = ", ".join(f"seed {r.seed}: epoch {r.epoch}" for r in self.records)
-                raise UserError(
-                    f"--resume: the seeds stand at different epochs ({at}); resume them one by one with "
-                    f"gisd train --resume --out {self.records[0].out} (and so on)"
-                )
-            if self.root is not None:
-                self._write_seed_record()
-        except BaseException:
-            self.close()
-            raise
-        return self
+        super().open()
+        epochs = {r.epoch for r in self.records}
+        if len(epochs) > 1:
+            at = ", ".join(f"seed {r.seed}: epoch {r.epoch}" for r in self.records)
+            raise UserError(
+                f"--resume: the seeds stand at different epochs ({at}); resume them one by one with "
+                f"gisd train --resume --out {self.records[0].out} (and so on)"
+            )
+        if self.root is not None:
+            self._write_seed_record()
 
     def _check_seed_record(self) -> None:
         path = self.root / SEEDS_FILE
@@ -237,9 +236,9 @@ class Trainer(Rollouts, EpochLoop):
             return {r: {} for r in active}
         acc: dict[str, list] = {}
         for _ in range(cfg.grad_steps):
-            drawn = {id(r): r.buffer.sample(cfg.batch_size, r.rng) for r in active}
-            stand_in = drawn[id(active[0])]  # a stopped seed's members compute on another's batch, unused
-            for k, v in self.learner.update([drawn.get(id(r), stand_in) for r in self.records]).items():
+            drawn = {r: r.buffer.sample(cfg.batch_size, r.rng) for r in active}
+            stand_in = drawn[active[0]]  # a stopped seed's members compute on another's batch, unused
+            for k, v in self.learner.update([drawn.get(r, stand_in) for r in self.records]).items():
                 acc.setdefault(k, []).append(v)
         series = {k: torch.stack(v) for k, v in acc.items()}  # (updates, S)
         out = {}
