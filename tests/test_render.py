@@ -29,7 +29,8 @@ def arena_run(tmp_path_factory):
     """A GISD arena run of one epoch (untrained skills: enough to render)."""
     out = tmp_path_factory.mktemp("render") / "gisd"
     tiny = dict(steps=800, hidden=(16, 16), learning_starts=800, eval_skills=4, progress=False, device="cpu")
-    Trainer(preset("arena-gisd").override(**tiny, partial_free_hidden=(8,)), out).train()
+    with Trainer(preset("arena-gisd").override(**tiny, partial_free_hidden=(8,)), out) as run:
+        run.run()
     return out
 
 

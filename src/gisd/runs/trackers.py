@@ -1,7 +1,7 @@
 """Trackers: where a run's numbers go besides metrics.csv and TensorBoard (`gisd train --track wandb`).
 
     with tracking("wandb", run_folder, project="gisd"):
-        trainer.train()       # every metrics row's scalars, at its env step, and each new skills.png
+        trainer.run()         # every metrics row's scalars, at its env step, and each new skills.png
 
 A `Tracker` is a backend behind three calls: `log_scalars(step, scalars)`, `log_media(step, name, path)` and
 `finish`. The run is hooked in at one place, `gisd.runs.metrics.log_scalars`, which gives every metrics row
