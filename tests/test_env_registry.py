@@ -117,10 +117,22 @@ def test_the_presets_are_built_from_the_specs():
     assert PRESETS["quadruped-state-gisd"]["threads"] == 1
     with_preset = [s.name for s in SPECS.values() if s.preset is not None]
     assert list(PRESETS) == [
-        *[f"{n}-{a}" for n in with_preset for a in ("metra", "gisd") + (("gisd-paper",) if n == "ant" else ())]
+        *[
+            f"{n}-{a}"
+            for n in with_preset
+            for a in ("metra", "gisd")
+            + (("gisd-paper", "cpu-metra", "cpu-gisd", "cpu-gisd-paper") if n == "ant" else ())
+        ]
     ]
     for name in PRESETS:
         preset(name).validate()
+
+
+def test_the_ant_cpu_presets_are_the_full_ones_at_2x512_and_2m_steps():
+    """Both methods at the same number of hidden units (GISD's: 128 regular fields of C4 a layer)."""
+    for method in ("metra", "gisd", "gisd-paper"):
+        full, cpu = PRESETS[f"ant-{method}"], PRESETS[f"ant-cpu-{method}"]
+        assert cpu == {**full, "hidden": (512, 512), "steps": 2_000_000}
 
 
 def test_an_unknown_environment_is_refused_naming_the_valid_ones():

@@ -279,12 +279,20 @@ def _ant_spec(name: str, id: str, entry_point: str, **more) -> EnvSpec:
     )
 
 
+# The CPU-scale protocol (docs/results/ant/README.md, "The CPU-scale protocol"): METRA's networks at 2×512
+# hidden units, GISD's equivariant ones at the same number of units, to 2M env steps
+CPU_SCALE = dict(hidden=(512, 512), steps=2_000_000)
 register(
     _ant_spec(
         "ant",
         "gisd/Ant-v0",
         "gisd.envs.ant:AntEnv",
-        more_presets={"gisd-paper": dict(algo="gisd", policy="partial", irreps="rot1")},
+        more_presets={
+            "gisd-paper": dict(algo="gisd", policy="partial", irreps="rot1"),
+            "cpu-metra": dict(algo="metra", normalize_obs="preset", **CPU_SCALE),
+            "cpu-gisd": dict(algo="gisd", policy="partial", irreps="rot1", normalize_obs="orbit", **CPU_SCALE),
+            "cpu-gisd-paper": dict(algo="gisd", policy="partial", irreps="rot1", **CPU_SCALE),
+        },
         tasks=("ant-multigoal",),
     )
 )

@@ -6,8 +6,9 @@ the CPU-scale protocol.
 Reads every run folder (config.json + metrics.csv) under the folder and the references in reference.json
 (`gisd baseline --env ant --json`: a random policy and constant-action skills, 48 episodes, 10 draws). Writes
 pilot.png (coverage against env steps, the references as bands of ± one standard deviation over draws) and
-pilot.md (per run: steps reached, wall-clock per 100k steps, coverage at fixed budgets, the first evaluation
-at 2× and 3× the random policy).
+pilot.md (per run: steps reached, total wall-clock, the fastest and the median 100k-step stretch, coverage
+at fixed budgets, the first evaluation at 2× and 3× the random policy). The runs shared the machine with
+other work whose load varied, so the fastest stretch is the better measure of the run alone.
 """
 
 import csv
@@ -34,10 +35,13 @@ def column(rows: list[dict], name: str) -> tuple[np.ndarray, np.ndarray]:
     return np.array(pts).T if pts else np.zeros((2, 0))
 
 
-def seconds_per_100k(rows: list[dict]) -> float:
-    """The median epoch's wall-clock, scaled to 100k env steps (epochs before learning starts left out)."""
-    _, sps = column(rows, "sps")
-    return 100_000 / float(np.median(sps[len(sps) // 10 :]))
+def minutes_per_100k(rows: list[dict]) -> tuple[float, float]:
+    """(fastest, median) wall-clock minutes of the run's successive 100k-step stretches (`wall_time` is cumulative)."""
+    x, t = column(rows, "wall_time")
+    edges = np.arange(100_000, x.max() + 1, 100_000)
+    at = np.interp(np.concatenate([[x.min()], edges]), x, t)
+    per = np.diff(at) / 60
+    return float(per.min()), float(np.median(per))
 
 
 def first_at(x: np.ndarray, y: np.ndarray, level: float) -> str:
@@ -58,8 +62,9 @@ def main(root: Path) -> None:
     fig, ax = plt.subplots(figsize=(9, 5))
     head = " | ".join(f"cells at {b / 1e6:g}M (last 3)" for b in BUDGETS)
     table = [
-        f"| width | env steps | minutes per 100k steps | {head} | best | first ≥ 2× random | first ≥ 3× random |",
-        "| --- | --- | --- | " + "--- | " * len(BUDGETS) + "--- | --- | --- |",
+        f"| width | env steps | hours in all | minutes per 100k steps, fastest / median | {head} | best | "
+        "first ≥ 2× random | first ≥ 3× random |",
+        "| --- | --- | --- | --- | " + "--- | " * len(BUDGETS) + "--- | --- | --- |",
     ]
     for run in sorted(p.parent for p in root.glob("*/metrics.csv")):
         cfg, rows = load(run)
@@ -68,7 +73,8 @@ def main(root: Path) -> None:
         ax.plot(x, y, lw=1.4, label=f"METRA, {width}")
         cells = " | ".join(at_budget(x, y, b) for b in BUDGETS)
         table.append(
-            f"| {width} | {int(x.max()):,} | {seconds_per_100k(rows) / 60:.1f} | {cells} | {int(y.max())} | "
+            f"| {width} | {int(x.max()):,} | {column(rows, 'wall_time')[1].max() / 3600:.2f} | "
+            f"{'{:.1f} / {:.1f}'.format(*minutes_per_100k(rows))} | {cells} | {int(y.max())} | "
             f"{first_at(x, y, 2 * random_mean)} | {first_at(x, y, 3 * random_mean)} |"
         )
     for (name, r), colour in zip(refs.items(), ("grey", "tab:brown")):
