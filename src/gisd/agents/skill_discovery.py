@@ -36,29 +36,17 @@ class SkillAgent(SoftActorCritic):
         action_dim: int,
         skill_dim: int,
         lr: float,
-        discount: float,
-        tau: float,
-        alpha_init: float,
-        target_entropy: float,
-        tanh_correction: str = "metra",
         dual_lam_init: float,
         dual_slack: float,
         constraint: str,
         device: torch.device,
         variant,
         precision: str = "fp32",
-        seeds: int | None = None,
+        **sac,
     ):
-        super().__init__(
-            actor,
-            critic,
-            discount=discount,
-            tau=tau,
-            alpha_init=alpha_init,
-            target_entropy=target_entropy,
-            tanh_correction=tanh_correction,
-            seeds=seeds,
-        )
+        """:param sac: the SAC learner's own settings (`SoftActorCritic`: discount, tau, alpha_init,
+        target_entropy, tanh_correction, seeds)."""
+        super().__init__(actor, critic, **sac)
         self.variant = variant  # the SAC variant (`gisd.agents.methods.SacVariant`) the networks were built by
         actor.attach(critic)  # the actor may follow the critic it trains with (PE-SAC's gate)
         if precision not in PRECISIONS:
@@ -66,7 +54,7 @@ class SkillAgent(SoftActorCritic):
         self.precision = precision
         self.phi = phi
         self.log_dual_lam = torch.nn.Parameter(
-            torch.full(() if seeds is None else (seeds,), float(np.log(dual_lam_init)))
+            torch.full(() if self.seeds is None else (self.seeds,), float(np.log(dual_lam_init)))
         )
         self.skill_dim, self.action_dim = skill_dim, action_dim
         self.dual_slack, self.constraint = dual_slack, constraint

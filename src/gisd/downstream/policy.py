@@ -131,22 +131,12 @@ class HighLevelSAC(SoftActorCritic):
         *,
         skill_dim: int,
         lr: float,
-        discount: float,
-        tau: float,
-        alpha_init: float,
-        target_entropy: float,
-        tanh_correction: str = "metra",
         device: torch.device,
+        **sac,
     ):
-        super().__init__(
-            actor,
-            critic,
-            discount=discount,
-            tau=tau,
-            alpha_init=alpha_init,
-            target_entropy=target_entropy,
-            tanh_correction=tanh_correction,
-        )
+        """:param sac: the SAC learner's own settings (`SoftActorCritic`: discount, tau, alpha_init,
+        target_entropy, tanh_correction)."""
+        super().__init__(actor, critic, **sac)
         self.skill_dim = skill_dim
         self.to(device)
         self.device = device
