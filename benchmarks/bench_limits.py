@@ -26,6 +26,7 @@ import numpy as np
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from bench_training_loop import matmul_rate  # the same measure as the loop benchmark's, on the CPU
 from gisd.agents.methods import build_agent
 from gisd.envs.ant import ant_symmetry
 from gisd.training.config import preset
@@ -69,11 +70,6 @@ def seconds_per_call(fn, seconds: float) -> float:
         fn()
         reps += 1
     return (time.perf_counter() - t0) / reps
-
-
-def matmul_rate(dtype, m: int, k: int, n: int, seconds: float) -> float:
-    a, b = torch.randn(m, k, dtype=dtype), torch.randn(k, n, dtype=dtype)
-    return 2 * m * k * n / seconds_per_call(lambda: a @ b, seconds)
 
 
 def main() -> None:
