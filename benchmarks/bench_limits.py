@@ -40,9 +40,9 @@ UPDATES_PER_ENV_STEP = 50 / 1600
 BATCH = 256
 
 
-def agent_at(name: str, over: dict, width: int):
+def agent_at(name: str, over: dict, width: int, seed: int = 0):
     cfg = preset(name).override(hidden=(width, width), device="cpu", **over)
-    torch.manual_seed(0)
+    torch.manual_seed(seed)
     return build_agent(cfg, (29,), 8, ant_symmetry(), torch.device("cpu"))
 
 

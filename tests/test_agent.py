@@ -152,3 +152,20 @@ def test_a_float64_copy_of_the_pe_sac_actor_still_acts():
     batch = random_batch(4, 2)
     mean, log_std = actor64(batch["obs"].double(), batch["skill"].double())
     assert mean.dtype == torch.float64 and torch.isfinite(mean).all()
+
+
+def test_a_deep_copy_of_a_pe_sac_agent_follows_its_own_critics_gate():
+    # a copy's actor mixing by the original's critic would act as the original's gate says, not its own
+    import copy
+
+    agent, _ = small_agent(policy="partial")
+    randomise(agent.actor.head.free, seed=2)  # the free actor acts otherwise than the equivariant one
+    twin = copy.deepcopy(agent)
+    batch = random_batch(16, 2)
+    before = agent.actor(batch["obs"], batch["skill"])[0]
+    assert torch.equal(twin.actor(batch["obs"], batch["skill"])[0], before)
+    with torch.no_grad():
+        twin.critic.head.gate_net[-1].bias.fill_(4.0)  # the copy's gate opens: its actor follows the free one
+    opened = twin.actor(batch["obs"], batch["skill"])[0]
+    assert torch.equal(agent.actor(batch["obs"], batch["skill"])[0], before)
+    assert (opened - before).abs().max() > 1e-3

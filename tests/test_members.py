@@ -135,3 +135,45 @@ def test_sac_refuses_a_critic_that_is_not_a_twin():
         SoftActorCritic(
             PlainActor(4, 2, (8,)), PlainCritic(6, (8,)), discount=0.99, tau=0.005, alpha_init=0.1, target_entropy=-2.0
         )
+
+
+def test_adam_steps_each_member_of_a_small_tensor_as_the_tensor_alone():
+    # the fused CPU kernel rounds a full vector of numbers differently from its scalar tail, now and then: 16
+    # members of a one-number bias (a critic's output), stepped whole, part from each member stepped alone
+    # within 100 steps on AVX2 and AVX-512 CPUs (at step 31 on the CPU these tests were written on)
+    from gisd.agents.sac import Adam
+
+    g = torch.Generator().manual_seed(0)
+    members = [torch.nn.Parameter(torch.randn(1, 1, generator=g)) for _ in range(16)]
+    grads = [[torch.randn(1, 1, generator=g) for _ in members] for _ in range(100)]
+    batched = torch.nn.Parameter(torch.cat([m.detach() for m in members]))
+    alone = [Adam([m], 1e-2, torch.device("cpu")) for m in members]
+    together = Adam([batched], 1e-2, torch.device("cpu"))
+    for step in grads:
+        for m, opt, grad in zip(members, alone, step):
+            m.grad = grad
+            opt.step()
+        batched.grad = torch.cat(step)
+        together.step()
+    assert torch.equal(batched.detach(), torch.cat([m.detach() for m in members]))
+    assert float(together.state[batched]["step"]) == len(grads)  # one step count, not one per member
+    # the state dict is torch's own: a torch Adam loads it and steps on from the same moments
+    plain = torch.optim.Adam([torch.nn.Parameter(batched.detach().clone())], lr=1e-2, fused=True)
+    plain.load_state_dict(together.state_dict())
+    state = plain.state_dict()["state"][0]
+    assert torch.equal(state["exp_avg"], together.state[batched]["exp_avg"]) and float(state["step"]) == len(grads)
+
+
+def test_adam_steps_whole_vector_tensors_as_torchs_fused_adam():
+    from gisd.agents.sac import Adam
+
+    g = torch.Generator().manual_seed(1)
+    start = torch.randn(3, 32, generator=g)
+    ours, theirs = torch.nn.Parameter(start.clone()), torch.nn.Parameter(start.clone())
+    a, b = Adam([ours], 1e-2, torch.device("cpu")), torch.optim.Adam([theirs], lr=1e-2, fused=True)
+    for _ in range(5):
+        grad = torch.randn(3, 32, generator=g)
+        ours.grad, theirs.grad = grad.clone(), grad.clone()
+        a.step()
+        b.step()
+    assert torch.equal(ours.detach(), theirs.detach())

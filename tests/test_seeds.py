@@ -79,6 +79,18 @@ def test_a_batched_update_is_bitwise_the_seeds_single_updates(name, precision):
             assert [float(mb[key][s]) for s in range(len(ms))] == [float(m[key]) for m in ms], key
 
 
+@pytest.mark.parametrize("S", [4, 8])
+def test_batches_whose_small_tensors_fill_a_vector_are_still_bitwise_the_single_updates(S):
+    # 4 seeds' 2-number biases make 8 numbers, a full AVX2 vector for the fused Adam kernel, 8 seeds' make 16,
+    # a full AVX-512 one; a single run's 2 take the kernel's scalar path (gisd.agents.sac.Adam)
+    for name in ("metra", "partial"):
+        batched, singles, _ = trained(name, S=S, steps=3)
+        for s, a in enumerate(singles):
+            state = seed_state(batched, a, s)["modules"]
+            for k, v in a.state_dict().items():
+                assert torch.equal(state[k], v), (name, S, s, k)
+
+
 def test_the_seeds_differ_so_the_comparison_is_not_of_one_network_copied():
     batched, singles, _ = trained("metra", S=2, steps=1)
     w = batched.critic.head.net[0].weight

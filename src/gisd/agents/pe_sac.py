@@ -85,20 +85,22 @@ class PartialActor(ActorHead):
         super().__init__()
         self.equivariant = EquivariantActor(in_rep, action_rep, hidden, style)
         self.free = PlainActor(in_rep.size, action_rep.size, free_hidden, style)
-        self._critic_gate = None  # set by `attach`; kept out of this module's parameters
+        self._critic = None  # set by `attach`: [the critic], kept out of this module's parameters
 
     def attach(self, critic: SkillCritic) -> None:
-        """Follow the PE-SAC critic's gate: each run's first twin's (`first_twin_gate`)."""
-        self._critic_gate = [first_twin_gate(critic)]
+        """Follow the PE-SAC critic's gate: each run's first twin's (`first_twin_gate`). The critic is held as an
+        object, not in a closure, so that a deep copy of the agent follows the copy's own critic."""
+        self._critic = [critic]
 
     def gate(self, x, mean_eq):
-        if self._critic_gate is None:
+        if self._critic is None:
             raise RuntimeError("PartialActor needs the critic's gate: attach(critic) first")
-        gate_fn = self._critic_gate[0]
-        # the gate lives in the critic: evaluate it in the critic's precision (a float64 copy of this actor,
-        # as the orbit evaluation makes, still reads the float32 critic's gate)
-        lam = gate_fn(x.float(), torch.tanh(mean_eq).float())
-        return lam.to(x.dtype).unsqueeze(-1).detach()
+        critic = self._critic[0]
+        # the gate lives in the critic: evaluate it in the critic's precision and on its device (a float64 CPU
+        # copy of this actor, as the orbit evaluation makes, still reads the float32 critic's gate)
+        device = next(critic.parameters()).device
+        lam = first_twin_gate(critic)(x.to(device, torch.float32), torch.tanh(mean_eq).to(device, torch.float32))
+        return lam.to(x.device, x.dtype).unsqueeze(-1).detach()
 
     def forward(self, x):
         m_eq, s_eq = self.equivariant(x)

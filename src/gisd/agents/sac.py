@@ -19,6 +19,7 @@ from contextlib import contextmanager
 
 import numpy as np
 import torch
+from torch.optim.adam import adam
 
 from gisd.agents import losses
 from gisd.nn import TANH_CORRECTIONS, tanh_gaussian_sample
@@ -39,19 +40,78 @@ def frozen(*modules):
             p.requires_grad_(True)
 
 
-def make_adam(params, lr: float, device: torch.device) -> torch.optim.Adam:
+FUSED_LANES = 16
+"""The widest vector of float32 numbers a CPU kernel steps at once (AVX-512: 16; AVX2: 8, which divides it)."""
+
+
+class Adam(torch.optim.Adam):
     """Adam with the fused kernel where torch has one (CPU, CUDA): one pass over all parameters instead of
     a loop of small ops per tensor, ~10x faster on 2×1024 networks on CPU. The same update rule.
 
+    The fused CPU kernel steps a tensor in vector instructions and its last few numbers one at a time, which
+    round differently. A seed batch's tensor of S members and the same tensor of one run alone could take the
+    two paths: 4 seeds' 2-number output biases make 8 numbers, a full AVX2 vector, where one run's 2 take the
+    scalar path. So a parameter whose member (its slice along the first axis, `gisd.nn.members`) is not a whole
+    number of vectors (`FUSED_LANES` numbers) is stepped by the same kernel member by member, each member as
+    the tensor it is in a run alone: the output biases, λ and α, a few hundred numbers in all. Every member of
+    the other parameters is a run of whole vectors, batched or alone. On a CPU a seed of a batch thus gets the
+    update it gets alone, and a single run the update it got before. The state dict is torch's Adam's.
+
     (The fused kernel writes the parameters without bumping their version counters, which is how an
     equivariant layer knows its cached weights are stale: `gisd.nn.cache` hooks every optimiser's step to bump
-    them.)
+    them.)"""
 
-    The kernel steps a tensor in vector instructions and its last few numbers one at a time, which round
-    differently: a seed batch's tensor of S members and the same tensor of one run alone can take the two paths.
-    On AVX2 CPUs that happens from S = 4 for 2-number output biases (8 numbers to a vector), and the seeds then
-    part from their single runs in the last digit (the README, on seed batching)."""
-    return torch.optim.Adam(params, lr=lr, fused=torch.device(device).type in ("cpu", "cuda"))
+    def __init__(self, params, lr: float, device: torch.device):
+        super().__init__(params, lr=lr, fused=torch.device(device).type in ("cpu", "cuda"))
+
+    @staticmethod
+    def whole_vectors(p: torch.Tensor) -> bool:
+        """Whether every member of `p` is a whole number of `FUSED_LANES`-number vectors."""
+        return p.dim() > 0 and p[0].numel() % FUSED_LANES == 0
+
+    @staticmethod
+    def members(t: torch.Tensor) -> list[torch.Tensor]:
+        """Views of a tensor's members (its slices along the first axis; a scalar is one member)."""
+        return [t.view(1)] if t.dim() == 0 else list(t.unbind(0))
+
+    @torch.no_grad()
+    def step(self, closure=None):
+        loss = None
+        if closure is not None:
+            with torch.enable_grad():
+                loss = closure()
+        for group in self.param_groups:
+            lists = ([], [], [], [], [], [])  # params, grads, exp_avgs, exp_avg_sqs, max_exp_avg_sqs, steps
+            has_complex = self._init_group(group, *lists)
+            whole = [i for i, p in enumerate(lists[0]) if self.whole_vectors(p) or not group["fused"]]
+            rest = [i for i in range(len(lists[0])) if i not in set(whole)]
+            self._adam(group, has_complex, *([t[i] for i in whole] if t else [] for t in lists))
+            if rest:  # member by member: each member's slice of the parameter and of its state, with its own step
+                sliced = [[m for i in rest for m in self.members(lists[k][i])] if lists[k] else [] for k in range(5)]
+                counts = [len(self.members(lists[0][i])) for i in rest]
+                own_steps = [lists[5][i].clone() for i, n in zip(rest, counts) for _ in range(n)]
+                self._adam(group, has_complex, *sliced, own_steps)
+                for i, first in zip(rest, np.cumsum([0, *counts[:-1]])):
+                    lists[5][i].copy_(own_steps[first])  # every member counted the same step
+        return loss
+
+    def _adam(self, group, has_complex, params, grads, exp_avgs, exp_avg_sqs, max_exp_avg_sqs, steps) -> None:
+        if not params:
+            return
+        beta1, beta2 = group["betas"]
+        adam(
+            params, grads, exp_avgs, exp_avg_sqs, max_exp_avg_sqs, steps,
+            amsgrad=group["amsgrad"], has_complex=has_complex, beta1=beta1, beta2=beta2, lr=group["lr"],
+            weight_decay=group["weight_decay"], eps=group["eps"], maximize=group["maximize"],
+            foreach=group["foreach"], capturable=group["capturable"], differentiable=group["differentiable"],
+            fused=group["fused"], grad_scale=getattr(self, "grad_scale", None),
+            found_inf=getattr(self, "found_inf", None), decoupled_weight_decay=group["decoupled_weight_decay"],
+        )  # fmt: skip
+
+
+def make_adam(params, lr: float, device: torch.device) -> Adam:
+    """The project's Adam (`Adam`: fused where torch has the kernel, seed-batch safe)."""
+    return Adam(params, lr, device)
 
 
 class Learner(torch.nn.Module):
