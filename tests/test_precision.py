@@ -204,3 +204,46 @@ def test_phi_stays_float32_under_bf16():
     for k in ("loss/phi", "loss/dual", "phi_step", "reward"):
         assert float(out["fp32"][k]) == float(out["bf16"][k]), k
     assert float(out["fp32"]["loss/critic"]) != float(out["bf16"]["loss/critic"])
+
+
+CPUINFO_BF16 = "processor\t: 0\nflags\t\t: fpu sse2 avx2 avx512f avx512_bf16 amx_tile\n"
+CPUINFO_AVX2 = "processor\t: 0\nflags\t\t: fpu sse2 avx2 fma\n"
+
+
+def test_auto_precision_stays_fp32_until_bf16_is_measured_to_learn_as_fp32(monkeypatch):
+    from gisd.nn import precision
+
+    cpu = torch.device("cpu")
+    assert precision.resolve_precision("fp32", cpu, CPUINFO_BF16) == ("fp32", "asked for")
+    assert precision.resolve_precision("bf16", cpu, CPUINFO_AVX2) == ("bf16", "asked for")
+    used, why = precision.resolve_precision("auto", cpu, CPUINFO_BF16)
+    assert used == "fp32" and "avx512_bf16" in why and "not yet measured" in why
+    used, why = precision.resolve_precision("auto", cpu, CPUINFO_AVX2)
+    assert used == "fp32" and "no bf16 units" in why
+    monkeypatch.setattr(precision, "BF16_LEARNS_AS_FP32", True)  # once measured: bf16 where the units are
+    assert precision.resolve_precision("auto", cpu, CPUINFO_BF16)[0] == "bf16"
+    assert precision.resolve_precision("auto", cpu, CPUINFO_AVX2)[0] == "fp32"
+    assert precision.resolve_precision("auto", cpu, "")[0] == "fp32"  # a CPU that cannot say has none
+    with pytest.raises(ValueError, match="fp16"):
+        precision.resolve_precision("fp16", cpu)
+
+
+def test_a_run_records_the_precision_auto_chose_and_why(tmp_path, monkeypatch):
+    import json
+
+    from gisd.nn import precision
+    from gisd.training.config import preset
+    from gisd.training.trainer import Trainer
+
+    cfg = preset("arena-metra").override(steps=800, threads=1, progress=False)
+    assert cfg.precision == "auto"  # the default
+    monkeypatch.setattr(precision, "bf16_units", lambda cpuinfo=None: ["avx512_bf16"])
+    with Trainer(cfg, tmp_path / "fp32") as t:
+        assert t.learner.agent.precision == "fp32"
+    data = json.loads((tmp_path / "fp32" / "provenance.json").read_text())
+    assert data["precision"] == "fp32" and "not yet measured" in data["precision_reason"]
+    monkeypatch.setattr(precision, "BF16_LEARNS_AS_FP32", True)
+    with Trainer(cfg, tmp_path / "bf16") as t:
+        assert t.learner.agent.precision == "bf16"  # the agent computes in what provenance.json says
+    data = json.loads((tmp_path / "bf16" / "provenance.json").read_text())
+    assert data["precision"] == "bf16" and "learn as fp32" in data["precision_reason"]

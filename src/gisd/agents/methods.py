@@ -49,6 +49,7 @@ from gisd.agents.pe_sac import PartialActor, PartialCritic, free_actor_loss
 from gisd.agents.skill_discovery import SkillAgent
 from gisd.errors import UserError
 from gisd.groups import FourierSpace, Representation
+from gisd.nn.precision import resolve_precision
 
 
 # ------------------------------------------------------------------ SAC variants
@@ -313,7 +314,7 @@ def build_agent(cfg, obs_shape, action_dim: int, symmetry, device: torch.device)
         dual_slack=cfg.dual_slack,
         constraint=cfg.constraint,
         device=device,
-        precision=cfg.precision,
+        precision=resolve_precision(cfg.precision, device)[0],
     )
 
 

@@ -12,7 +12,7 @@ from gisd.errors import UserError
 
 def register(sub) -> None:
     from gisd.agents.methods import METHODS, POLICIES
-    from gisd.agents.skill_discovery import PRECISIONS
+    from gisd.nn.precision import REQUESTS as PRECISIONS
 
     p = sub.add_parser(
         "sweep",
@@ -30,7 +30,7 @@ def register(sub) -> None:
     p.add_argument("--policy", choices=list(POLICIES), help="GISD's SAC variant")
     p.add_argument("--irreps", help="frequency mask of GISD skills, e.g. rot1")
     p.add_argument("--device", help="auto (default), cpu, cuda, cuda:N")
-    p.add_argument("--precision", choices=PRECISIONS, help="update-step matmuls of every run (default fp32)")
+    p.add_argument("--precision", choices=PRECISIONS, help="update-step matmuls of every run (default auto)")
     p.add_argument(
         "--set",
         dest="overrides",

@@ -21,7 +21,7 @@ def register(sub) -> None:
         f"(default {DEFAULT_PRESET}, or ENV-ALGO when --env/--algo are given).",
     )
     from gisd.agents.methods import METHODS, POLICIES
-    from gisd.agents.skill_discovery import PRECISIONS
+    from gisd.nn.precision import REQUESTS as PRECISIONS
     from gisd.training.config import PRESETS
 
     p.add_argument("--preset", help=", ".join(PRESETS))
@@ -48,7 +48,7 @@ def register(sub) -> None:
     p.add_argument(
         "--precision",
         choices=PRECISIONS,
-        help="update-step matmuls: fp32 (default) or bf16 autocast (GPUs, CPUs with AMX/AVX-512 BF16)",
+        help="update-step matmuls: auto (default: fp32 until bf16 is measured to learn as fp32 does; the run records which and why), fp32, or bf16 autocast (GPUs, CPUs with AMX/AVX-512 BF16)",
     )
     p.add_argument(
         "--resume",
@@ -175,7 +175,7 @@ def print_start(args, cfg, trainer) -> None:
                 else "no run there yet: starting it"
             )
             print(f"--resume: {r.out}: {start}" if len(trainer.records) > 1 else f"--resume: {start}", flush=True)
-    precision = "" if cfg.precision == "fp32" else f" ({cfg.precision} updates)"
+    precision = f" ({trainer.precision} updates{', ' + trainer.precision_reason if cfg.precision == 'auto' else ''})"
     folders = ", ".join(str(r.out) for r in trainer.records)
     buffers = sum(r.buffer.nbytes for r in trainer.records) / 2**20
     print(

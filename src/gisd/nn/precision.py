@@ -15,6 +15,7 @@ throughout; an equivariant layer's weight is tied exactly, so rounding it to bfl
 from __future__ import annotations
 
 from contextlib import contextmanager
+from pathlib import Path
 
 import torch
 
@@ -24,3 +25,51 @@ def no_autocast(device_type: str):
     """Leave any autocast region of `device_type` for the duration of the block."""
     with torch.autocast(device_type, enabled=False):
         yield
+
+
+REQUESTS = ("auto", "fp32", "bf16")
+"""What a run may ask for (`precision`): a compute precision, or `auto` to let the machine decide."""
+
+BF16_UNITS = ("amx_bf16", "avx512_bf16")
+"""The CPU instructions (Linux's /proc/cpuinfo flags) that make bf16 matmuls faster than fp32 ones."""
+
+BF16_LEARNS_AS_FP32: bool | None = None
+"""Whether bf16 updates are measured to learn as fp32 ones do (4 maze seeds of each to 300k steps and an Ant
+seed of each, README: Speed); None: not measured yet. Until it is True, `auto` never picks bf16."""
+
+
+def bf16_units(cpuinfo: str | None = None) -> list[str]:
+    """The CPU's bf16 instructions among `BF16_UNITS` (none where /proc/cpuinfo cannot be read)."""
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text()
+        except (OSError, UnicodeDecodeError):
+            return []
+    flags = set()
+    for line in cpuinfo.splitlines():
+        key, _, value = line.partition(":")
+        if key.strip() == "flags":
+            flags.update(value.split())
+    return [u for u in BF16_UNITS if u in flags]
+
+
+def resolve_precision(requested: str, device: torch.device, cpuinfo: str | None = None) -> tuple[str, str]:
+    """(the update precision a run computes in, why): `fp32` and `bf16` as asked; `auto` picks bf16 only on
+    hardware with bf16 units and only once bf16 is measured to learn as fp32 does (`BF16_LEARNS_AS_FP32`)."""
+    if requested not in REQUESTS:
+        raise ValueError(f"unknown precision {requested!r}; valid: {', '.join(REQUESTS)}")
+    if requested != "auto":
+        return requested, "asked for"
+    device = torch.device(device)
+    if device.type == "cpu":
+        units = bf16_units(cpuinfo)
+        if not units:
+            return "fp32", "auto: this CPU has no bf16 units (amx_bf16, avx512_bf16), where bf16 is slower"
+        has = f"this CPU has {', '.join(units)}"
+    elif device.type == "cuda":
+        has = "a CUDA device"
+    else:
+        return "fp32", f"auto: no bf16 path measured on {device.type}"
+    if not BF16_LEARNS_AS_FP32:
+        return "fp32", f"auto: {has}, but bf16 updates are not yet measured to learn as fp32 ones do"
+    return "bf16", f"auto: {has}, and bf16 updates learn as fp32 ones do"

@@ -52,11 +52,12 @@ def check_creatable(out: Path, what: str = "run") -> None:
         raise UserError(f"{out} already holds a {what}; pass --resume to continue it or choose another --out")
 
 
-def create(out: Path, cfg, threads: int | None) -> None:
-    """The folder with the run's config.json and provenance.json (`threads`: the config's thread setting)."""
+def create(out: Path, cfg, threads: int | None, extra: dict | None = None) -> None:
+    """The folder with the run's config.json and provenance.json (`threads`: the config's thread setting;
+    `extra`: more of what made the run, `provenance.record`)."""
     try:
         out.mkdir(parents=True, exist_ok=True)
         cfg.save(out / CONFIG)
-        provenance.record(out, threads=threads)
+        provenance.record(out, threads=threads, extra=extra)
     except OSError as exc:
         raise UserError(f"cannot write to {out}: {exc.strerror or exc}") from None

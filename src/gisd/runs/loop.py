@@ -170,6 +170,11 @@ class EpochLoop:
         """The config's thread setting, recorded in provenance.json."""
         return None
 
+    @property
+    def provenance_extra(self) -> dict:
+        """What else provenance.json records of this run, at its start and at each resume."""
+        return {}
+
     def progress_label(self) -> str:
         return "run"
 
@@ -329,7 +334,7 @@ class EpochLoop:
             self.restore(r)
         else:
             folder.check_creatable(r.out, self.what)
-            folder.create(r.out, r.cfg, threads=self.config_threads)
+            folder.create(r.out, r.cfg, threads=self.config_threads, extra=self.provenance_extra)
 
     def check_resumable(self, r: SeedRecord) -> bool:
         """Whether r's folder holds a run of this config to continue (False: none yet)."""
@@ -359,7 +364,7 @@ class EpochLoop:
         metrics rows past it, and record the resume in provenance.json."""
         r.resumed_from = ckpt.restore_newest(r.out, lambda state, path: self._apply(r, state, path))
         r.metrics.truncate_after(r.epoch)
-        provenance.record(r.out, resumed_at=r.env_steps, threads=self.config_threads)
+        provenance.record(r.out, resumed_at=r.env_steps, threads=self.config_threads, extra=self.provenance_extra)
 
     def _apply(self, r: SeedRecord, state: dict, path: Path) -> None:
         try:

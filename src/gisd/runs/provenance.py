@@ -126,16 +126,17 @@ def read(folder) -> dict | None:
     return data if isinstance(data, dict) else None
 
 
-def record(folder, resumed_at: int | None = None, *, threads: int | None = None) -> dict:
+def record(folder, resumed_at: int | None = None, *, threads: int | None = None, extra: dict | None = None) -> dict:
     """Write what made the run into `folder`/provenance.json (atomically) and return the file's contents.
 
     :param resumed_at: None when the folder has just been created (the file is started afresh); else the
         env step a `--resume` continued from, appended to `resumes`.
     :param threads: the run config's thread setting (`threads`, or a downstream run's `torch_threads`),
         recorded beside torch's actual count because 0 means "torch's default", which varies by machine.
+    :param extra: what else the run decided from the machine (a training run: the update precision and why).
     """
     path = Path(folder) / FILE
-    entry = {**describe(), "config_threads": threads}
+    entry = {**describe(), "config_threads": threads, **(extra or {})}
     if resumed_at is None:
         data = {**entry, "resumes": []}
     else:

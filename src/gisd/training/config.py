@@ -13,9 +13,9 @@ from typing import ClassVar
 
 from gisd.agents.losses import CONSTRAINTS
 from gisd.agents.networks import ACTIVATIONS, NETWORK_INITS
-from gisd.agents.skill_discovery import PRECISIONS
 from gisd.envs.statistics import SOURCES
 from gisd.errors import UserError
+from gisd.nn import precision
 from gisd.nn.policy import LOG_STDS
 from gisd.runs.config import RunConfig, RunSettings, SacSettings, check_positive, check_widths
 
@@ -27,7 +27,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "log_std": LOG_STDS,
     "eval_skill_draw": ("fresh", "fixed"),
     "constraint": CONSTRAINTS,
-    "precision": PRECISIONS,
+    "precision": precision.REQUESTS,
 }
 """The valid values of the string fields that name a choice, each read from the module that gives the choice
 its meaning where one does (the method's own, `algo` and `policy`, are checked by `gisd.agents.methods`)."""
@@ -102,10 +102,12 @@ class ExecutionSettings:
     threads: int = 0
     """CPU threads of the run: torch's intra-op pool and the Ant batch's MuJoCo workers (0: torch's default
     and the cores this process may use). A sweep sets it to each run's share of the machine."""
-    precision: str = "fp32"
-    """Update-step matmuls: `fp32`, or `bf16` (autocast of the actor's and critics' hidden layers; φ, the
-    input and output layers, losses and weights stay float32). bf16 pays off on GPUs and on CPUs with AMX
-    or AVX-512 BF16; elsewhere it is slower. Acting and evaluation always run in float32."""
+    precision: str = "auto"
+    """Update-step matmuls: `fp32`, `bf16` (autocast of the actor's and critics' hidden layers; φ, the input
+    and output layers, losses and weights stay float32), or `auto`: bf16 only on hardware with bf16 units and
+    once bf16 is measured to learn as fp32 does, else fp32 (`gisd.nn.precision.resolve_precision`; the run's
+    provenance.json records which it used and why). bf16 pays off on GPUs and on CPUs with AMX or AVX-512
+    BF16; elsewhere it is slower. Acting and evaluation always run in float32."""
     compile: bool = False
     """torch.compile the networks (φ, actor, critics, targets; `nn.Module.compile`, the backward through
     AOTAutograd). Meant for GPUs; on a CPU it was measured slower (`benchmarks/bench_seeds.py --compile`),

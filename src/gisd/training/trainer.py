@@ -42,6 +42,7 @@ from gisd.agents.skill_discovery import NonFiniteError, check_finite
 from gisd.envs import declared, spec_of
 from gisd.envs.vector import GymLoopVectorEnv, make_vector
 from gisd.errors import UserError
+from gisd.nn.precision import resolve_precision
 from gisd.runs.checkpoint import owned
 from gisd.runs.device import resolve_device
 from gisd.runs.loop import STOP_EXIT_CODES, EpochLoop, SeedRecord
@@ -108,6 +109,7 @@ class Trainer(Rollouts, EpochLoop):
         if cfg.threads:
             torch.set_num_threads(cfg.threads)
         device = resolve_device(cfg.device)
+        self.precision, self.precision_reason = resolve_precision(cfg.precision, device)  # (build_agent agrees)
         self.env = make_vector(cfg.env, len(seeds) * cfg.num_envs, seed=seeds[0], threads=simulator_threads(cfg))
         self.eval_env = None
         try:
@@ -202,6 +204,10 @@ class Trainer(Rollouts, EpochLoop):
     def load_learner_state(self, r: SeedRecord, state: dict) -> None:
         self.learner.load_seed_states({self.records.index(r): owned(state["agent"])})
         r.buffer.load_state_dict(state["buffer"])
+
+    @property
+    def provenance_extra(self) -> dict:
+        return {"precision": self.precision, "precision_reason": self.precision_reason}
 
     @property
     def config_threads(self) -> int:
