@@ -13,6 +13,10 @@ For METRA, Equivariant SAC (GISD, `ant-gisd-paper --policy equivariant`) and PE-
   * the measured update: seconds per step and its FLOP rate as a fraction of the matmul rate of its shape.
 
     python benchmarks/bench_limits.py [--threads 2] [--widths 1024 512 256] [--seconds 1]
+    python benchmarks/bench_limits.py --baseline-src ../other-checkout/src [--threads 1] [--rounds 3]
+
+With --baseline-src the script instead times the update of this code against another checkout's (each the
+fastest update of interleaved subprocess rounds), so that a speed change is measured side by side.
 
 Rates and times are this machine's at the moment of the run (other load lowers them); FLOPs are exact.
 """
@@ -20,7 +24,12 @@ Rates and times are this machine's at the moment of the run (other load lowers t
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -72,12 +81,68 @@ def seconds_per_call(fn, seconds: float) -> float:
     return (time.perf_counter() - t0) / reps
 
 
+FASTEST_UPDATE = """
+import json, sys, time
+import numpy as np, torch
+from gisd.agents.methods import build_agent
+from gisd.envs.ant import ant_symmetry
+from gisd.training.config import preset
+threads, name, over, width, seconds = int(sys.argv[1]), sys.argv[2], json.loads(sys.argv[3]), int(sys.argv[4]), float(sys.argv[5])
+torch.set_num_threads(threads)
+cfg = preset(name).override(hidden=(width, width), device="cpu", **over)
+torch.manual_seed(0)
+agent = build_agent(cfg, (29,), 8, ant_symmetry(), torch.device("cpu"))
+rng = np.random.default_rng(0)
+z = rng.standard_normal((256, agent.skill_dim))
+arrays = {"obs": rng.standard_normal((256, 29)), "next_obs": rng.standard_normal((256, 29)),
+          "action": rng.uniform(-1, 1, (256, 8)), "skill": z / np.linalg.norm(z, axis=1, keepdims=True)}
+batch = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in arrays.items()}
+agent.update(batch)
+fastest, t_end = float("inf"), time.perf_counter() + seconds
+while time.perf_counter() < t_end:
+    t0 = time.perf_counter()
+    agent.update(batch)
+    fastest = min(fastest, time.perf_counter() - t0)
+print(fastest)
+"""
+
+
+def fastest_update(src: str, threads: int, name: str, over: dict, width: int, seconds: float) -> float:
+    """The fastest update (s) of the agent the code in `src` (a checkout's src/ folder) builds, in a subprocess."""
+    env = dict(os.environ, PYTHONPATH=src)
+    args = [str(threads), name, json.dumps(over), str(width), str(seconds)]
+    out = subprocess.run([sys.executable, "-c", FASTEST_UPDATE, *args], env=env, capture_output=True, text=True)
+    if out.returncode:
+        raise SystemExit(f"the update of {src} failed:\n{out.stderr}")
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def against_baseline(baseline: str, threads: int, widths: list[int], seconds: float, rounds: int) -> None:
+    """This code's update against another checkout's, each the fastest of `rounds` interleaved subprocesses."""
+    here = str(Path(__file__).resolve().parents[1] / "src")
+    print(f"\nthe update step against {baseline} (fastest of {rounds} interleaved rounds, {threads} thread(s))")
+    print("| width | method | this code, ms | baseline, ms | baseline / this |")
+    print("| --- | --- | --- | --- | --- |")
+    for width in widths:
+        for label, (name, over) in METHODS.items():
+            this, base = float("inf"), float("inf")
+            for _ in range(rounds):
+                this = min(this, fastest_update(here, threads, name, over, width, seconds))
+                base = min(base, fastest_update(baseline, threads, name, over, width, seconds))
+            print(f"| 2×{width} | {label} | {this * 1e3:.1f} | {base * 1e3:.1f} | {base / this:.2f} |", flush=True)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--widths", type=int, nargs="+", default=[1024, 512, 256])
     p.add_argument("--seconds", type=float, default=1.0, help="timing window of each measure")
+    p.add_argument("--baseline-src", help="the src/ folder of another checkout: its update against this code's")
+    p.add_argument("--rounds", type=int, default=3, help="interleaved rounds of the baseline comparison")
     args = p.parse_args()
+    if args.baseline_src:
+        against_baseline(args.baseline_src, args.threads, args.widths, args.seconds, args.rounds)
+        return
     torch.set_num_threads(args.threads)
     print(
         f"torch {torch.__version__}, {args.threads} threads, cpu capability {torch.backends.cpu.get_cpu_capability()}"

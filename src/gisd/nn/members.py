@@ -35,8 +35,8 @@ def member_linear(x: torch.Tensor, W: torch.Tensor, b: torch.Tensor | None) -> t
     """y[e] = x[e] W[e]ᵀ + b[e] for W (E, out, in); x is (E, B, in), or (B, in) shared by all members."""
     E = W.shape[0]
     if x.dim() == 2:
-        if E == 1:
-            return F.linear(x, W[0], None if b is None else b[0])
+        if E == 1:  # (squeeze, not W[0]: the backward of a select fills a zero tensor of W's shape, then copies)
+            return F.linear(x, W.squeeze(0), None if b is None else b.squeeze(0))
         x = x.expand(E, *x.shape)
     if x.shape[0] != E:
         raise ValueError(f"an input of {x.shape[0]} members for a layer of {E}")
@@ -49,9 +49,36 @@ def member_linear(x: torch.Tensor, W: torch.Tensor, b: torch.Tensor | None) -> t
         # (unbind, not indexing: the backward of E selects would fill E zero tensors of the whole input)
         bs = b.unbind(0) if b is not None else [None] * E
         return torch.stack([F.linear(xe, We, be) for xe, We, be in zip(x.unbind(0), W.unbind(0), bs)])
-    if b is None:
-        return torch.bmm(x, W.transpose(1, 2))
-    return torch.baddbmm(b.unsqueeze(1), x, W.transpose(1, 2))
+    return _MemberProduct.apply(x, W, b)
+
+
+class _MemberProduct(torch.autograd.Function):
+    """y = x Wᵀ + b per member, batched (x (E, B, in), W (E, out, in), b (E, out) or None), as autograd's
+    baddbmm computes it, but with dL/dW formed as dyᵀ x in W's own layout: autograd forms (xᵀ dy)ᵀ, a
+    transposed view that the gradient's accumulation then copies into W's layout, 26 ms a step for the twin
+    critics' 1024×1024 layer on a CPU, a tenth of METRA's update."""
+
+    @staticmethod
+    def forward(ctx, x, W, b):
+        device = x.device.type
+        if torch.is_autocast_enabled(device):  # as autocast runs baddbmm: every operand in its dtype
+            dtype = torch.get_autocast_dtype(device)
+            x, W, b = x.to(dtype), W.to(dtype), None if b is None else b.to(dtype)
+        ctx.save_for_backward(x, W)
+        ctx.has_bias = b is not None
+        with no_autocast(device):
+            if b is None:
+                return torch.bmm(x, W.transpose(1, 2))
+            return torch.baddbmm(b.unsqueeze(1), x, W.transpose(1, 2))
+
+    @staticmethod
+    def backward(ctx, dy):
+        x, W = ctx.saved_tensors
+        dy = dy.to(x.dtype)  # (the engine casts each gradient back to its input's dtype)
+        dx = torch.bmm(dy, W) if ctx.needs_input_grad[0] else None
+        dW = torch.bmm(dy.transpose(1, 2), x) if ctx.needs_input_grad[1] else None
+        db = dy.sum(1) if ctx.has_bias and ctx.needs_input_grad[2] else None
+        return dx, dW, db
 
 
 class MemberLinear(nn.Module):
