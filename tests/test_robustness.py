@@ -587,3 +587,17 @@ def test_no_flipped_byte_in_a_checkpoint_loads_as_different_data(tmp_path):
             silently_different.append(i)
     assert not silently_different, silently_different[:10]
     assert refused > len(raw) // 2  # most bytes matter, and their corruption is caught
+
+
+@pytest.mark.parametrize("error", [IndexError("pop from empty list"), OverflowError("int too large"), KeyError("x")])
+def test_an_unpickler_that_fails_on_a_corrupt_opcode_is_a_corrupted_checkpoint(tmp_path, monkeypatch, error):
+    # a flipped byte that the archive's checks let through can leave torch's unpickler with an empty stack
+    path = tmp_path / "ckpt_1.pt"
+    ckpt.save_checkpoint(path, {"w": torch.zeros(3)})
+
+    def failing_load(*args, **kwargs):
+        raise error
+
+    monkeypatch.setattr(torch, "load", failing_load)
+    with pytest.raises(UserError, match="is corrupted"):
+        ckpt.load_checkpoint(path)

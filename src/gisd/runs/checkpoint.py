@@ -172,7 +172,8 @@ def load_checkpoint(path: Path) -> dict:
         zipfile.BadZipFile,
         ValueError,
         OSError,
-        KeyError,
+        LookupError,  # KeyError, and the IndexError of an unpickler whose stack a corrupt opcode emptied
+        OverflowError,
         TypeError,
         AttributeError,
     ) as exc:
