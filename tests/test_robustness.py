@@ -568,7 +568,8 @@ def test_no_flipped_byte_in_a_checkpoint_loads_as_different_data(tmp_path):
     """Every single-bit error, at every byte of a small checkpoint, is refused or changes nothing that is
     read back (the zip's alignment padding and unused header fields carry no data)."""
     path = tmp_path / "ckpt_1.pt"
-    ckpt.save_checkpoint(path, {"w": torch.arange(300, dtype=torch.float32), "b": torch.randn(7), "meta": {"epoch": 3}})
+    b = torch.randn(7, generator=torch.Generator().manual_seed(0))
+    ckpt.save_checkpoint(path, {"w": torch.arange(300, dtype=torch.float32), "b": b, "meta": {"epoch": 3}})
     raw = path.read_bytes()
     ref = ckpt.load_checkpoint(path)
     ref = {"w": ref["w"].clone(), "b": ref["b"].clone(), "meta": dict(ref["meta"])}
@@ -589,7 +590,9 @@ def test_no_flipped_byte_in_a_checkpoint_loads_as_different_data(tmp_path):
     assert refused > len(raw) // 2  # most bytes matter, and their corruption is caught
 
 
-@pytest.mark.parametrize("error", [IndexError("pop from empty list"), OverflowError("int too large"), KeyError("x")])
+@pytest.mark.parametrize(
+    "error", [IndexError("pop from empty list"), OverflowError("int too large"), KeyError("x"), MemoryError()]
+)
 def test_an_unpickler_that_fails_on_a_corrupt_opcode_is_a_corrupted_checkpoint(tmp_path, monkeypatch, error):
     # a flipped byte that the archive's checks let through can leave torch's unpickler with an empty stack
     path = tmp_path / "ckpt_1.pt"

@@ -166,17 +166,10 @@ def load_checkpoint(path: Path) -> dict:
                 f"checkpoint {path} holds objects that could run code on load; refused ({unsafe[0][:160]})"
             ) from None
         raise UserError(f"checkpoint {path} is corrupted ({_first_line(exc)})") from None
-    except (
-        RuntimeError,
-        EOFError,
-        zipfile.BadZipFile,
-        ValueError,
-        OSError,
-        LookupError,  # KeyError, and the IndexError of an unpickler whose stack a corrupt opcode emptied
-        OverflowError,
-        TypeError,
-        AttributeError,
-    ) as exc:
+    except Exception as exc:
+        # the archive's checks passed, so whatever torch's reader trips on is in the file: RuntimeError, EOFError,
+        # BadZipFile, ValueError, OSError, KeyError, TypeError, AttributeError, and the IndexError of an
+        # unpickler whose stack a corrupt opcode emptied
         raise UserError(f"checkpoint {path} is corrupted ({_first_line(exc)})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise UserError(f"{path} is not a gisd checkpoint (no {FORMAT!r} tag)")
