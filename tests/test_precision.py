@@ -206,7 +206,8 @@ def test_phi_stays_float32_under_bf16():
     assert float(out["fp32"]["loss/critic"]) != float(out["bf16"]["loss/critic"])
 
 
-CPUINFO_BF16 = "processor\t: 0\nflags\t\t: fpu sse2 avx2 avx512f avx512_bf16 amx_tile\n"
+CPUINFO_BF16 = "processor\t: 0\nflags\t\t: fpu sse2 avx2 avx512f avx512_bf16 amx_bf16 amx_tile\n"
+CPUINFO_AVX512_BF16 = "processor\t: 0\nflags\t\t: fpu sse2 avx2 avx512f avx512_bf16\n"
 CPUINFO_AVX2 = "processor\t: 0\nflags\t\t: fpu sse2 avx2 fma\n"
 
 
@@ -217,12 +218,14 @@ def test_auto_precision_stays_fp32_until_bf16_is_measured_to_learn_as_fp32(monke
     assert precision.resolve_precision("fp32", cpu, CPUINFO_BF16) == ("fp32", "asked for")
     assert precision.resolve_precision("bf16", cpu, CPUINFO_AVX2) == ("bf16", "asked for")
     used, why = precision.resolve_precision("auto", cpu, CPUINFO_BF16)
-    assert used == "fp32" and "avx512_bf16" in why and "not yet measured" in why
+    assert used == "fp32" and "amx_bf16" in why and "not yet measured" in why
     used, why = precision.resolve_precision("auto", cpu, CPUINFO_AVX2)
     assert used == "fp32" and "no bf16 units" in why
     monkeypatch.setattr(precision, "BF16_LEARNS_AS_FP32", True)  # once measured: bf16 where the units are
     assert precision.resolve_precision("auto", cpu, CPUINFO_BF16)[0] == "bf16"
     assert precision.resolve_precision("auto", cpu, CPUINFO_AVX2)[0] == "fp32"
+    used, why = precision.resolve_precision("auto", cpu, CPUINFO_AVX512_BF16)  # bf16 matmuls slower there
+    assert used == "fp32" and "no AMX" in why
     assert precision.resolve_precision("auto", cpu, "")[0] == "fp32"  # a CPU that cannot say has none
     with pytest.raises(ValueError, match="fp16"):
         precision.resolve_precision("fp16", cpu)
@@ -237,7 +240,7 @@ def test_a_run_records_the_precision_auto_chose_and_why(tmp_path, monkeypatch):
 
     cfg = preset("arena-metra").override(steps=800, threads=1, progress=False)
     assert cfg.precision == "auto"  # the default
-    monkeypatch.setattr(precision, "bf16_units", lambda cpuinfo=None: ["avx512_bf16"])
+    monkeypatch.setattr(precision, "bf16_units", lambda cpuinfo=None: ["amx_bf16"])
     with Trainer(cfg, tmp_path / "fp32") as t:
         assert t.learner.agent.precision == "fp32"
     data = json.loads((tmp_path / "fp32" / "provenance.json").read_text())

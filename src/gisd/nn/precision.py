@@ -31,7 +31,9 @@ REQUESTS = ("auto", "fp32", "bf16")
 """What a run may ask for (`precision`): a compute precision, or `auto` to let the machine decide."""
 
 BF16_UNITS = ("amx_bf16", "avx512_bf16")
-"""The CPU instructions (Linux's /proc/cpuinfo flags) that make bf16 matmuls faster than fp32 ones."""
+"""The CPU's bf16 instructions (Linux's /proc/cpuinfo flags). Only AMX makes bf16 matmuls faster than fp32 ones:
+on an Intel Xeon with avx512_bf16 and no AMX, bf16 ran at 79.7 GFLOP/s at 2048² against fp32's 144.9
+(`benchmarks/bench_limits.py`, one thread), so `auto` counts AMX alone."""
 
 BF16_LEARNS_AS_FP32: bool | None = None
 """Whether bf16 updates are measured to learn as fp32 ones do (4 maze seeds of each to 300k steps and an Ant
@@ -55,7 +57,8 @@ def bf16_units(cpuinfo: str | None = None) -> list[str]:
 
 def resolve_precision(requested: str, device: torch.device, cpuinfo: str | None = None) -> tuple[str, str]:
     """(the update precision a run computes in, why): `fp32` and `bf16` as asked; `auto` picks bf16 only on
-    hardware with bf16 units and only once bf16 is measured to learn as fp32 does (`BF16_LEARNS_AS_FP32`)."""
+    hardware where bf16 matmuls are faster (AMX on a CPU, see `BF16_UNITS`; a CUDA device) and only once bf16
+    is measured to learn as fp32 does (`BF16_LEARNS_AS_FP32`)."""
     if requested not in REQUESTS:
         raise ValueError(f"unknown precision {requested!r}; valid: {', '.join(REQUESTS)}")
     if requested != "auto":
@@ -63,8 +66,13 @@ def resolve_precision(requested: str, device: torch.device, cpuinfo: str | None 
     device = torch.device(device)
     if device.type == "cpu":
         units = bf16_units(cpuinfo)
-        if not units:
-            return "fp32", "auto: this CPU has no bf16 units (amx_bf16, avx512_bf16), where bf16 is slower"
+        if "amx_bf16" not in units:
+            if units:
+                return (
+                    "fp32",
+                    f"auto: this CPU has {', '.join(units)} but no AMX, where bf16 matmuls are slower than fp32",
+                )
+            return "fp32", "auto: this CPU has no bf16 units (amx_bf16), where bf16 is slower"
         has = f"this CPU has {', '.join(units)}"
     elif device.type == "cuda":
         has = "a CUDA device"
