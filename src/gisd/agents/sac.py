@@ -83,8 +83,9 @@ class Adam(torch.optim.Adam):
         for group in self.param_groups:
             lists = ([], [], [], [], [], [])  # params, grads, exp_avgs, exp_avg_sqs, max_exp_avg_sqs, steps
             has_complex = self._init_group(group, *lists)
-            whole = [i for i, p in enumerate(lists[0]) if self.whole_vectors(p) or not group["fused"]]
-            rest = [i for i in range(len(lists[0])) if i not in set(whole)]
+            by_member = [not self.whole_vectors(p) and group["fused"] for p in lists[0]]
+            whole = [i for i, m in enumerate(by_member) if not m]
+            rest = [i for i, m in enumerate(by_member) if m]
             self._adam(group, has_complex, *([t[i] for i in whole] if t else [] for t in lists))
             if rest:  # member by member: each member's slice of the parameter and of its state, with its own step
                 sliced = [[m for i in rest for m in self.members(lists[k][i])] if lists[k] else [] for k in range(5)]
