@@ -17,7 +17,7 @@ from gisd.cli import main
 from gisd.envs.vector import make_vector
 from gisd.evaluation.evaluate import coverage_metrics, load_run, orbit_summary
 from gisd.evaluation.orbit import UndefinedOrbitError, orbit_consistency
-from gisd.evaluation.report import aggregate_curves, find_runs, write_report
+from gisd.evaluation.report import Level, aggregate_curves, find_runs, write_report
 from gisd.nn.linear import EquivariantLinear
 from gisd.training.config import preset
 from gisd.training.trainer import METRIC_FIELDS, Trainer
@@ -246,12 +246,12 @@ def test_eval_refuses_a_bad_run_folder_in_one_line(runs, tmp_path, capsys, damag
 
 
 # ------------------------------------------------------------------ gisd report
-def fake_run(folder, algo, seed, coverage, steps=(1600, 3200, 4800), policy="equivariant", budget=None):
+def fake_run(folder, algo, seed, coverage, steps=(1600, 3200, 4800), policy="equivariant", budget=None, **over):
     """A run folder with config.json (`steps` = budget, default TINY's) and a metrics.csv of the given coverage
     values at the given env steps (no training); a first step of 0 is the evaluation before training (epoch 0)."""
     folder.mkdir(parents=True)
     budget = {} if budget is None else {"steps": budget}
-    tiny_config(algo, seed=seed, policy=policy, **budget).save(folder / "config.json")
+    tiny_config(algo, seed=seed, policy=policy, **budget, **over).save(folder / "config.json")
     with open(folder / "metrics.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=METRIC_FIELDS)
         w.writeheader()
@@ -451,7 +451,7 @@ def test_report_draws_references_caches_them_and_takes_levels_from_the_straight_
     assert rows["*random policy (reference)*"][4] == "12 ± 1.5 (std over draws)"
     assert rows["*straight-line skills (reference)*"][7] == "1.25"
     assert "AUC (cells, 0–4,800 steps)" in md
-    reach = table(md, "method | 20 cells (1× straight-line)")
+    reach = table(md, "method | 20 cells (1× straight-line skills)")
     assert list(reach["arena gisd-equivariant"][1:]) == [
         "2,400 (2/2 seeds)",
         "4,000 (2/2 seeds)",
@@ -470,6 +470,77 @@ def test_report_draws_references_caches_them_and_takes_levels_from_the_straight_
     assert len(references) == 1  # the second report reads the cache
     assert main(["report", str(tmp_path), "--no-references"]) == 0
     assert "References skipped" in (tmp_path / "report.md").read_text() and len(references) == 1
+
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        ("2xrandom", [Level(multiple=2.0, reference="random")]),
+        ("1.5×straight-line, 30", [Level(multiple=1.5, reference="straight-line"), Level(cells=30.0)]),
+        ("4xconstant-action", [Level(multiple=4.0, reference="constant-action")]),
+    ],
+)
+def test_levels_parse_cells_and_multiples_of_a_reference(text, expected):
+    from gisd.commands.report import parse_levels
+
+    assert parse_levels(text) == expected
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("2xfoo", "unknown reference 'foo'"),
+        ("xrandom", "needs a number before 'x'"),
+        ("0xrandom", "must be a positive number"),
+        ("-1", "positive coverage levels"),
+        ("nan", "positive coverage levels"),
+        ("a,b", "got 'a'"),
+        (",", "separated by commas"),
+    ],
+)
+def test_levels_refuse_what_they_cannot_read_in_one_line(tmp_path, capsys, text, message):
+    fake_run(tmp_path / "g0", "gisd", 0, [10, 20, 30])
+    assert message in one_line_error(capsys, ["report", str(tmp_path), "--levels", text, "--no-references"])
+
+
+def test_levels_as_multiples_of_the_random_policy_and_their_default_without_straight_lines(
+    tmp_path, monkeypatch, capsys
+):
+    def reference_coverage(env, skills=48, draws=10, seed=0):  # as on the Ant: no straight-line skills
+        return {"random": {"mean": 10.0, "std": 1.0}, "constant-action": {"mean": 4.0, "std": 0.5}}
+
+    monkeypatch.setitem(
+        sys.modules, "gisd.evaluation.baselines", types.SimpleNamespace(reference_coverage=reference_coverage)
+    )
+    fake_run(tmp_path / "g0", "gisd", 0, [10, 20, 30])
+    fake_run(tmp_path / "g1", "gisd", 1, [25, 40, 45])
+    md = write_report(tmp_path).read_text()  # the default levels: 2× and 4× random
+    assert "| method | 20 cells (2× random policy) | 40 cells (4× random policy) |" in md
+    assert table(md, "method | 20 cells (2× random policy)")["arena gisd-equivariant"][1:] == [
+        "2,400 (2/2 seeds)",  # seed 0 at 3,200, seed 1 at 1,600
+        "3,200 (1/2 seeds)",  # 40 cells: seed 1 alone, at 3,200
+    ]
+    assert main(["report", str(tmp_path), "--levels", "1.5xconstant-action,45"]) == 0
+    md = (tmp_path / "report.md").read_text()
+    assert "| method | 6 cells (1.5× constant-action skills) | 45 cells |" in md
+    with open(tmp_path / "report" / "seeds_arena.csv") as f:
+        assert [k for k in next(csv.DictReader(f)) if k.startswith("steps_to")] == ["steps_to_6", "steps_to_45"]
+    err = one_line_error(capsys, ["report", str(tmp_path), "--levels", "2xstraight-line"])
+    assert "no straight-line skills coverage on arena" in err
+    err = one_line_error(capsys, ["report", str(tmp_path), "--levels", "2xrandom", "--no-references"])
+    assert "drop --no-references" in err
+
+
+def test_runs_of_another_observation_normalisation_are_another_method(tmp_path):
+    fake_run(tmp_path / "g0", "gisd", 0, [10, 20, 30])
+    fake_run(tmp_path / "g1", "gisd", 1, [20, 40, 40])
+    fake_run(tmp_path / "o0", "gisd", 0, [1, 2, 3], normalize_obs="orbit")
+    fake_run(tmp_path / "o1", "gisd", 1, [2, 3, 4], normalize_obs="orbit")
+    md = write_report(tmp_path, references=False).read_text()
+    rows = table(md, "method")
+    assert rows["arena gisd-equivariant"][3] == "s0: 30, s1: 40"
+    assert rows["arena gisd-equivariant norm=orbit"][3] == "s0: 3, s1: 4"
+    assert "| arena gisd-equivariant norm=orbit vs arena gisd-equivariant | final coverage (cells) | -31.5 |" in md
 
 
 def test_report_without_the_baselines_module_falls_back_to_levels_of_the_best_coverage(tmp_path, monkeypatch):

@@ -21,8 +21,10 @@ def register(sub) -> None:
     p.add_argument("dir", type=Path, metavar="DIR", help="folder holding run folders (searched recursively)")
     p.add_argument(
         "--levels",
-        help="coverage levels in cells for 'env steps to reach', e.g. 100,300 (default: 1, "
-        "1.5 and 2 times the straight-line skills' coverage per environment, or without "
+        help="coverage levels for 'env steps to reach', in cells or as multiples of a reference's "
+        "coverage, e.g. 100,300 or 2xrandom,4xrandom (references: random, straight-line, "
+        "constant-action; default: 1, 1.5 and 2 times the straight-line skills' coverage per "
+        "environment, where there are none 2 and 4 times the random policy's, and without "
         "references 50%% and 90%% of the best final coverage)",
     )
     p.add_argument("--out", type=Path, help="where report.md and report/ go (default DIR)")
@@ -41,16 +43,16 @@ def register(sub) -> None:
     p.set_defaults(handler=run)
 
 
-def parse_levels(text: str | None) -> list[float] | None:
+def parse_levels(text: str | None) -> list | None:
+    """The `Level`s of a comma-separated --levels, or None."""
     if text is None:
         return None
-    try:
-        levels = [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise UserError(f"--levels expects numbers separated by commas, got {text!r}") from None
-    if not levels or any(v <= 0 for v in levels):
-        raise UserError(f"--levels expects positive coverage levels, got {text!r}")
-    return sorted(levels)
+    from gisd.evaluation.report_references import parse_level
+
+    levels = [parse_level(v) for v in text.split(",") if v.strip()]
+    if not levels:
+        raise UserError(f"--levels expects coverage levels separated by commas, got {text!r}")
+    return levels
 
 
 def run(args) -> int:

@@ -256,7 +256,11 @@ def orbit_summary(o: dict) -> dict:
 
 def method_name(cfg: Config) -> str:
     """`metra`, or `gisd-<policy>` (equivariant, partial or plain SAC), with `[irreps]` when the skills' frequency
-    mask is not the one of the environment's GISD preset (e.g. `gisd-equivariant[trivial,rot1]`)."""
+    mask is not the one of the environment's GISD preset (e.g. `gisd-equivariant[trivial,rot1]`), and
+    ` norm=<normalize_obs>` when the observation normalisation is not the preset's (e.g. the Ant's GISD as the
+    paper runs it, `gisd-partial norm=none`, beside the preset's orbit-averaged one)."""
     method = method_of(cfg)
-    default = PRESETS.get(default_preset_for(cfg.env, method.name) or "", {}).get("irreps")
-    return method.label(cfg, default)
+    preset = PRESETS.get(default_preset_for(cfg.env, method.name) or "", {})
+    name = method.label(cfg, preset.get("irreps"))
+    norm = preset.get("normalize_obs", Config.normalize_obs)
+    return name if cfg.normalize_obs == norm else f"{name} norm={cfg.normalize_obs}"

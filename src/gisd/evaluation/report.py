@@ -32,11 +32,14 @@ from gisd.evaluation.report_figures import curve_figures, orbit_figure, skill_fi
 from gisd.evaluation.report_format import REPORT_DIR, num, relative
 from gisd.evaluation.report_references import (
     LEVEL_MULTIPLES,
+    RANDOM_LEVEL_MULTIPLES,
     REFERENCE_DRAWS,
     REFERENCE_NAMES,
     REFERENCES_FILE,
-    default_levels,
+    Level,
     load_references,
+    parse_level,
+    resolve_levels,
 )
 from gisd.evaluation.report_runs import (
     check_step_budgets,
@@ -75,6 +78,8 @@ from gisd.runs.checkpoint import atomic_write_text
 __all__ = [
     "COMPARED",
     "LEVEL_MULTIPLES",
+    "RANDOM_LEVEL_MULTIPLES",
+    "Level",
     "REFERENCES_FILE",
     "REFERENCE_DRAWS",
     "REFERENCE_NAMES",
@@ -84,7 +89,6 @@ __all__ = [
     "check_step_budgets",
     "common_step_range",
     "comparison_pairs",
-    "default_levels",
     "final_value",
     "find_downstream",
     "find_runs",
@@ -92,6 +96,8 @@ __all__ = [
     "is_baseline_method",
     "is_run_folder",
     "load_references",
+    "parse_level",
+    "resolve_levels",
     "metric_series",
     "read_config",
     "read_metrics",
@@ -108,15 +114,17 @@ def write_report(
     root,
     *,
     out=None,
-    levels: list[float] | None = None,
+    levels: list[Level | float] | None = None,
     evaluate: bool = False,
     skills: int = 48,
     references: bool = True,
 ) -> Path:
     """Write OUT/report.md (with OUT/report/*.png, *.csv; OUT defaults to ROOT) comparing every run folder under ROOT.
 
-    :param levels: coverage levels (cells) for the "env steps to reach" table; default `LEVEL_MULTIPLES` × the
-        straight-line skills' coverage, or without references 50 % and 90 % of the best final mean coverage.
+    :param levels: coverage levels for the "env steps to reach" table, in cells (numbers or `Level(cells=…)`) or
+        as multiples of a reference (`Level(multiple=2, reference="random")`); default `LEVEL_MULTIPLES` × the
+        straight-line skills' coverage, else `RANDOM_LEVEL_MULTIPLES` × the random policy's, or without
+        references 50 % and 90 % of the best final mean coverage.
     :param evaluate: first run `evaluate_run` (orbit consistency and skill-set asymmetry) on runs whose
         RUN/eval/orbit.json is missing or predates the skill-set asymmetry.
     :param skills: trajectories per evaluation when `evaluate` is set.
@@ -125,6 +133,9 @@ def write_report(
     :returns: the path of report.md.
     """
     root = Path(root)
+    levels = [lv if isinstance(lv, Level) else Level(cells=float(lv)) for lv in levels or []]
+    if not references and any(lv.reference for lv in levels):
+        raise UserError("levels given as multiples of a reference need the references: drop --no-references")
     runs = find_runs(root)
     if not runs:
         raise UserError(f"no run folders (config.json and metrics.csv) under {root}")
@@ -200,7 +211,7 @@ def _env_section(
     *,
     root: Path,
     out: Path,
-    levels: list[float] | None,
+    levels: list[Level],
     references: bool,
     downstream: dict,
 ) -> list[str]:
@@ -212,11 +223,11 @@ def _env_section(
     refs, source = None, "References skipped (--no-references)."
     if references:
         refs, source = _references(env, env_runs, figures)
-    env_levels = levels if levels else default_levels(refs, _best_final_mean(numbers))
-    write_seeds_csv(numbers, env_levels, root, figures / f"seeds_{env}.csv")
+    env_levels = resolve_levels(env, levels, refs, _best_final_mean(numbers))
+    write_seeds_csv(numbers, [cells for cells, _ in env_levels], root, figures / f"seeds_{env}.csv")
     md = [f"## {env}", "", source, ""]
     md += coverage_table(numbers, refs, auc_range)
-    md += reach_table(numbers, env_levels, refs)
+    md += reach_table(numbers, env_levels)
     md += symmetry_table(numbers)
     md += comparison_table(numbers, algos)
     md += downstream_table(numbers, downstream)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 from gisd.errors import UserError
@@ -23,6 +24,85 @@ REFERENCE_NAMES = {
 }
 LEVEL_MULTIPLES = (1.0, 1.5, 2.0)
 """Default coverage levels of 'env steps to reach': these multiples of the straight-line skills' coverage."""
+RANDOM_LEVEL_MULTIPLES = (2.0, 4.0)
+"""The default levels where there are no straight-line skills (robots whose actions are not a 2-D velocity, e.g.
+the Ant): these multiples of the random policy's coverage."""
+
+
+@dataclass(frozen=True)
+class Level:
+    """A coverage level of 'env steps to reach': `cells`, or `multiple` × the mean coverage of `reference` (a key
+    of REFERENCE_NAMES), resolved per environment by `resolve_levels`."""
+
+    cells: float | None = None
+    multiple: float | None = None
+    reference: str | None = None
+
+
+def parse_level(text: str) -> Level:
+    """`120` (cells) or `2xrandom` / `2×random` (a multiple of a reference's mean coverage)."""
+    text = text.strip()
+    for sep in ("x", "×"):
+        head, found, name = text.partition(sep)
+        if found and name:
+            if name not in REFERENCE_NAMES:
+                raise UserError(
+                    f"--levels: unknown reference {name!r} in {text!r}; valid: {', '.join(REFERENCE_NAMES)}"
+                )
+            try:
+                multiple = float(head)
+            except ValueError:
+                raise UserError(f"--levels: {text!r} needs a number before {sep!r}, e.g. 2x{name}") from None
+            if not multiple > 0 or not math.isfinite(multiple):
+                raise UserError(f"--levels: the multiple in {text!r} must be a positive number")
+            return Level(multiple=multiple, reference=name)
+    try:
+        cells = float(text)
+    except ValueError:
+        raise UserError(
+            f"--levels expects coverage levels in cells or multiples of a reference (e.g. 100,300 or "
+            f"2xrandom,4xrandom), got {text!r}"
+        ) from None
+    if not cells > 0 or not math.isfinite(cells):
+        raise UserError(f"--levels expects positive coverage levels, got {text!r}")
+    return Level(cells=cells)
+
+
+def resolve_levels(
+    env: str, levels: list[Level] | None, references: dict | None, best_final: float
+) -> list[tuple[float, str]]:
+    """[(cells, the column's header)] of `levels` on `env`, sorted; without `levels`, the default ones: multiples
+    LEVEL_MULTIPLES of the straight-line skills' coverage, else RANDOM_LEVEL_MULTIPLES of the random policy's,
+    else 50 % and 90 % of the best final mean coverage.
+
+    :raises UserError: a level names a reference that `references` lacks on `env`.
+    """
+    refs = references or {}
+    if not levels:
+        for name, multiples in (("straight-line", LEVEL_MULTIPLES), ("random", RANDOM_LEVEL_MULTIPLES)):
+            if (refs.get(name) or {}).get("mean", 0) > 0:
+                levels = [Level(multiple=m, reference=name) for m in multiples]
+                break
+        else:
+            cells = [] if math.isnan(best_final) else sorted({max(1.0, round(best_final * q)) for q in (0.5, 0.9)})
+            levels = [Level(cells=c) for c in cells]
+    line = float((refs.get("straight-line") or {}).get("mean") or 0.0)
+    resolved = []
+    for lv in levels:
+        if lv.reference is None:
+            cells = float(lv.cells)
+            note = f" ({cells / line:.3g}× straight-line skills)" if line > 0 else ""
+        else:
+            mean = float((refs.get(lv.reference) or {}).get("mean") or 0.0)
+            if not mean > 0:
+                raise UserError(
+                    f"--levels {lv.multiple:g}x{lv.reference}: there is no {REFERENCE_NAMES[lv.reference]} "
+                    f"coverage on {env} (references skipped, or not defined there); give the level in cells"
+                )
+            cells = lv.multiple * mean
+            note = f" ({lv.multiple:g}× {REFERENCE_NAMES[lv.reference]})"
+        resolved.append((cells, f"{cells:.4g} cells{note}"))
+    return sorted(resolved)
 
 
 def _reference_coverage() -> Callable | None:
@@ -70,11 +150,3 @@ def load_references(env: str, skills: int, cache: Path) -> tuple[dict[str, dict]
     cached[env] = {**params, "references": refs}
     atomic_write_text(cache, json.dumps(cached, indent=1) + "\n")
     return refs, source
-
-
-def default_levels(references: dict | None, best_final: float) -> list[float]:
-    """LEVEL_MULTIPLES × the straight-line skills' coverage, or without it 50 % and 90 % of the best final mean."""
-    line = (references or {}).get("straight-line")
-    if line and line.get("mean", 0) > 0:
-        return [m * float(line["mean"]) for m in LEVEL_MULTIPLES]
-    return [] if math.isnan(best_final) else sorted({max(1.0, round(best_final * q)) for q in (0.5, 0.9)})

@@ -62,17 +62,15 @@ def coverage_table(numbers: dict[str, list[SeedNumbers]], refs: dict | None, auc
     return md_table(head, rows)
 
 
-def reach_table(numbers: dict[str, list[SeedNumbers]], levels: list[float], refs: dict | None) -> list[str]:
+def reach_table(numbers: dict[str, list[SeedNumbers]], levels: list[tuple[float, str]]) -> list[str]:
+    """The env steps each method needs to reach each level, `levels` being [(cells, its column header)]."""
     if not levels:
         return []
-    line = float(((refs or {}).get("straight-line") or {}).get("mean") or 0.0)
-    head = ["method"] + [
-        f"{lv:.4g} cells" + (f" ({lv / line:.3g}× straight-line)" if line > 0 else "") for lv in levels
-    ]
+    head = ["method"] + [header for _, header in levels]
     rows = []
     for name, ns in numbers.items():
         series = [metric_series(n.run, "coverage") for n in ns]
-        rows.append([name] + [reach_cell([st.steps_to_reach(x, y, lv) for x, y in series]) for lv in levels])
+        rows.append([name] + [reach_cell([st.steps_to_reach(x, y, lv) for x, y in series]) for lv, _ in levels])
     return [
         "Env steps to reach a coverage level: per seed the first evaluation at or above it; the median over "
         "the seeds that reached it, and how many did.",
