@@ -531,7 +531,7 @@ def test_levels_as_multiples_of_the_random_policy_and_their_default_without_stra
     assert "drop --no-references" in err
 
 
-def test_runs_of_another_observation_normalisation_are_another_method(tmp_path):
+def test_runs_of_another_observation_normalisation_or_in_bf16_are_another_method(tmp_path):
     fake_run(tmp_path / "g0", "gisd", 0, [10, 20, 30])
     fake_run(tmp_path / "g1", "gisd", 1, [20, 40, 40])
     fake_run(tmp_path / "o0", "gisd", 0, [1, 2, 3], normalize_obs="orbit")
@@ -541,6 +541,9 @@ def test_runs_of_another_observation_normalisation_are_another_method(tmp_path):
     assert rows["arena gisd-equivariant"][3] == "s0: 30, s1: 40"
     assert rows["arena gisd-equivariant norm=orbit"][3] == "s0: 3, s1: 4"
     assert "| arena gisd-equivariant norm=orbit vs arena gisd-equivariant | final coverage (cells) | -31.5 |" in md
+    fake_run(tmp_path / "b0", "gisd", 0, [5, 6, 7], precision="bf16")
+    rows = table(write_report(tmp_path, references=False).read_text(), "method")
+    assert rows["arena gisd-equivariant bf16"][3] == "s0: 7" and rows["arena gisd-equivariant"][1] == "2"
 
 
 def test_report_without_the_baselines_module_falls_back_to_levels_of_the_best_coverage(tmp_path, monkeypatch):

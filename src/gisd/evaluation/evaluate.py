@@ -258,9 +258,12 @@ def method_name(cfg: Config) -> str:
     """`metra`, or `gisd-<policy>` (equivariant, partial or plain SAC), with `[irreps]` when the skills' frequency
     mask is not the one of the environment's GISD preset (e.g. `gisd-equivariant[trivial,rot1]`), and
     ` norm=<normalize_obs>` when the observation normalisation is not the preset's (e.g. the Ant's GISD as the
-    paper runs it, `gisd-partial norm=none`, beside the preset's orbit-averaged one)."""
+    paper runs it, `gisd-partial norm=none`, beside the preset's orbit-averaged one), and ` bf16` for updates
+    asked for in bf16 (`--precision bf16`; `auto` is not marked, being fp32 until bf16 is measured to learn
+    alike)."""
     method = method_of(cfg)
     preset = PRESETS.get(default_preset_for(cfg.env, method.name) or "", {})
     name = method.label(cfg, preset.get("irreps"))
     norm = preset.get("normalize_obs", Config.normalize_obs)
-    return name if cfg.normalize_obs == norm else f"{name} norm={cfg.normalize_obs}"
+    name = name if cfg.normalize_obs == norm else f"{name} norm={cfg.normalize_obs}"
+    return f"{name} bf16" if cfg.precision == "bf16" else name
