@@ -255,3 +255,16 @@ def test_the_report_tests_every_gisd_method_against_metra_and_the_gisd_variants_
     assert ("maze gisd-equivariant[trivial,rot1]", "maze gisd-equivariant") in pairs
     assert len(pairs) == 3 + 3 and all(a != b for a, b in pairs)
     assert comparison_pairs({"arena metra": "metra"}) == []
+
+
+def test_difference_interval_brackets_the_difference_of_means_and_resamples_each_side_alone():
+    a, b = [10.0, 11.0, 12.0, 13.0], [0.0, 1.0, 2.0]
+    lo, hi = st.difference_interval(a, b)
+    assert lo < 10.5 < hi  # mean(a) − mean(b), inside: a − b, not b − a
+    # the extremes of resampling each side alone: all of a's lowest minus all of b's highest, and the reverse
+    assert 10.0 - 2.0 <= lo and hi <= 13.0 - 0.0
+    assert st.difference_interval([5.0, 5.0], [1.0, 1.0]) == (4.0, 4.0)
+    # unpaired: b's spread widens the interval though a has none (a paired bootstrap would need equal sizes)
+    lo, hi = st.difference_interval([5.0, 5.0], [0.0, 2.0, 4.0])
+    assert lo < 3.0 < hi and hi - lo > 1.0
+    assert st.difference_interval([1.0], [1.0, 2.0]) is None

@@ -73,6 +73,27 @@ def _difference_of_means(a, b, axis: int = -1):
     return np.mean(a, axis=axis) - np.mean(b, axis=axis)
 
 
+def difference_interval(
+    a, b, *, confidence: float = CONFIDENCE, resamples: int = RESAMPLES, seed: int = 0
+) -> tuple[float, float] | None:
+    """The percentile-bootstrap interval of mean(a) − mean(b) over two independent sets of seeds, each resampled
+    on its own (scipy.stats.bootstrap, unpaired); None when either has fewer than 2 values."""
+    a, b = (np.asarray(v, dtype=np.float64).ravel() for v in (a, b))
+    if a.size < 2 or b.size < 2:
+        return None
+    res = stats.bootstrap(
+        (a, b),
+        _difference_of_means,
+        n_resamples=resamples,
+        vectorized=True,
+        paired=False,
+        confidence_level=confidence,
+        method="percentile",
+        **{_SEED_ARG: np.random.default_rng(seed)},
+    )
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
 @dataclass(frozen=True)
 class PermutationTest:
     """A two-sided permutation test's p-value, how it was computed, and the smallest p it could have given.
