@@ -10,7 +10,8 @@ For METRA, Equivariant SAC (GISD, `ant-gisd-paper --policy equivariant`) and PE-
   * the ceiling: updates and acting at the matmul rate of the hidden layers' shape, 50 updates per 1,600 env
     steps, give env steps/s ≤ rate / (FLOPs(update) · 50/1600 + FLOPs(act)), in fp32 and in bf16; physics,
     evaluation and checkpoints only lower it;
-  * the measured update: seconds per step and its FLOP rate as a fraction of the matmul rate of its shape.
+  * the measured update: seconds per step and its FLOP rate as a fraction of the matmul rate of its shape, in
+    fp32, and in bf16 (`precision=bf16`: the hidden-to-hidden layers autocast) against the bf16 matmul rate.
 
     python benchmarks/bench_limits.py [--threads 2] [--widths 1024 512 256] [--seconds 1]
     python benchmarks/bench_limits.py --baseline-src ../other-checkout/src [--threads 1] [--rounds 3]
@@ -151,9 +152,10 @@ def main() -> None:
     print(f"matmul at 2048²: fp32 {big[torch.float32] / 1e9:.1f} GFLOP/s, bf16 {big[torch.bfloat16] / 1e9:.1f} GFLOP/s")
     print(
         "\n| width | method | GFLOP / update | MFLOP / act | matmul at (256×W)·(W×W), GFLOP/s, fp32 / bf16 | ceiling, "
-        "env steps/s, fp32 / bf16 | measured fp32 update, ms | its GFLOP/s | / fp32 matmul rate |"
+        "env steps/s, fp32 / bf16 | measured fp32 update, ms | its GFLOP/s | / fp32 matmul rate | "
+        "measured bf16 update, ms | its GFLOP/s / bf16 matmul rate |"
     )
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     rng = np.random.default_rng(0)
     for width in args.widths:
         rate = matmul_rate(torch.float32, BATCH, width, width, args.seconds)
@@ -166,10 +168,14 @@ def main() -> None:
             act = counted(lambda: agent.act(obs, z)) / len(obs)
             flops_per_env_step = update * UPDATES_PER_ENV_STEP + act
             t = seconds_per_call(lambda: agent.update(batch), args.seconds)
+            agent16 = agent_at(name, {**over, "precision": "bf16"}, width)
+            t16 = seconds_per_call(lambda: agent16.update(batch), args.seconds)
             print(
                 f"| 2×{width} | {label} | {update / 1e9:.3f} | {act / 1e6:.2f} | {rate / 1e9:.1f} / {rate_bf16 / 1e9:.1f} | "
                 f"{rate / flops_per_env_step:,.0f} / {rate_bf16 / flops_per_env_step:,.0f} | "
-                f"{t * 1e3:.1f} | {update / t / 1e9:.1f} | {update / t / rate:.2f} |"
+                f"{t * 1e3:.1f} | {update / t / 1e9:.1f} | {update / t / rate:.2f} | "
+                f"{t16 * 1e3:.1f} | {update / t16 / rate_bf16:.2f} |",
+                flush=True,
             )
 
 
