@@ -3,14 +3,15 @@ is alone, against the plain batched path, side by side in one run.
 
     python benchmarks/bench_seed_identity.py [--widths 256 512 1024] [--seeds 2 4] [--repeats 5]
 
-The bit-identical path (the default) differs from the plain one in two places:
+The bit-identical path (`seed_identity=true`, `stack_agents(exact=True)`) differs from the plain one (the
+default) in two places:
 
   * `gisd.nn.members.member_linear` computes member by member where a batched matmul would sum otherwise (few
     rows, few inputs, few outputs: a network's first layer and its heads);
   * `gisd.agents.sac.Adam` steps the parameters whose members are not whole vectors of the fused kernel (the
     output biases, λ, α) member by member.
 
-The plain path turns both off: every layer one batched matmul, every tensor one fused Adam call. For each
+The plain path has neither: every layer one batched matmul, every tensor one fused Adam call. For each
 method and width on Ant's shapes (29 observation numbers, 8 actions, batch 256, one torch thread), the script
 prints the batched update's milliseconds on each path (the fastest update of interleaved rounds, the figure
 least disturbed by other work on the machine), their ratio, and
@@ -22,46 +23,30 @@ from __future__ import annotations
 import argparse
 import copy
 import time
-from contextlib import contextmanager
 
 import numpy as np
 import torch
 
 from bench_limits import METHODS, agent_at, batch_for
-from gisd.agents.sac import Adam
 from gisd.agents.seeds import seed_state, stack_agents
-from gisd.nn import members
-
-
-@contextmanager
-def plain_path():
-    """Every layer of members one batched matmul, every parameter one fused Adam call."""
-    saved = members.FEW_ROWS, members.FEW_INPUTS, members.FEW_OUTPUTS, Adam.__dict__["whole_vectors"]
-    members.FEW_ROWS = members.FEW_INPUTS = members.FEW_OUTPUTS = 0
-    Adam.whole_vectors = staticmethod(lambda p: True)
-    try:
-        yield
-    finally:
-        members.FEW_ROWS, members.FEW_INPUTS, members.FEW_OUTPUTS = saved[:3]
-        Adam.whole_vectors = saved[3]
 
 
 def seeds_of(name: str, over: dict, width: int, S: int):
     return [agent_at(name, over, width, seed=s) for s in range(S)]
 
 
-def batched_of(singles):
-    batched = stack_agents([copy.deepcopy(a) for a in singles])
+def batched_of(singles, exact: bool):
+    batched = stack_agents([copy.deepcopy(a) for a in singles], exact=exact)
     batched.generators = [torch.Generator().manual_seed(100 + s) for s in range(len(singles))]
     for s, a in enumerate(singles):
         a.generators = [torch.Generator().manual_seed(100 + s)]
     return batched
 
 
-def identical_after(singles, steps: int, rng: np.random.Generator) -> int:
+def identical_after(singles, steps: int, rng: np.random.Generator, exact: bool) -> int:
     """How many of the seeds' parameter tensors differ from their single runs after `steps` updates."""
     singles = [copy.deepcopy(a) for a in singles]
-    batched = batched_of(singles)
+    batched = batched_of(singles, exact)
     for _ in range(steps):
         per_seed = [batch_for(a, rng) for a in singles]
         batched.update({k: torch.stack([b[k] for b in per_seed]) for k in per_seed[0]})
@@ -109,12 +94,10 @@ def main() -> None:
                 many = {k: torch.stack([b[k] for b in per_seed]) for k in per_seed[0]}
                 exact, plain = [], []
                 for _ in range(args.rounds):  # interleaved, so that a change of the machine's load hits both
-                    exact.append(update_ms(batched_of(singles), many, args.repeats))
-                    with plain_path():
-                        plain.append(update_ms(batched_of(singles), many, args.repeats))
-                diff_exact = identical_after(singles, 3, np.random.default_rng(1))
-                with plain_path():
-                    diff_plain = identical_after(singles, 3, np.random.default_rng(1))
+                    exact.append(update_ms(batched_of(singles, True), many, args.repeats))
+                    plain.append(update_ms(batched_of(singles, False), many, args.repeats))
+                diff_exact = identical_after(singles, 3, np.random.default_rng(1), exact=True)
+                diff_plain = identical_after(singles, 3, np.random.default_rng(1), exact=False)
                 e, f = min(exact), min(plain)
                 print(
                     f"| {method} | 2×{width} | {S} | {e:.1f} | {f:.1f} | {e / f:.3f} | {diff_exact}, {diff_plain} |",

@@ -154,6 +154,9 @@ def test_a_config_saved_before_the_two_fields_keeps_the_values_it_was_made_with(
         d.pop(name)
     old = Config.from_dict(json.loads(json.dumps(d)))
     assert (old.policy_head_scale, old.tanh_correction) == (1.0, "exact")
+    d.pop("seed_identity")  # seed batches were bit-identical to their seeds alone before the field
+    assert Config.from_dict(json.loads(json.dumps(d))).seed_identity is True
+    assert preset("arena-metra").seed_identity is False
 
 
 @pytest.mark.parametrize(

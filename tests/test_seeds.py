@@ -1,5 +1,6 @@
-"""S seeds trained as one batched agent are S single-seed agents: the same updates, bit for bit, and each seed
-exactly symmetric."""
+"""S seeds trained as one batched agent are S single-seed agents: on the bit-identical path (`seed_identity`) the
+same updates, bit for bit; on the plain path (the default) the same up to rounding, and deterministic; and each
+seed exactly symmetric on both."""
 
 import copy
 
@@ -42,12 +43,12 @@ def batches(S: int, steps: int, skill_dim: int, B: int = 64):
         }
 
 
-def trained(name: str, S: int = 3, steps: int = 2, precision: str = "fp32"):
+def trained(name: str, S: int = 3, steps: int = 2, precision: str = "fp32", exact: bool = True):
     """(the batched agent, the single agents) after the same `steps` updates, each seed with its own noise."""
     singles = [single(name, s) for s in range(S)]
     for a in singles:
         a.precision = precision  # bf16: autocast of the actor's and critics' hidden matmuls
-    batched = stack_agents([copy.deepcopy(a) for a in singles])
+    batched = stack_agents([copy.deepcopy(a) for a in singles], exact=exact)
     batched.generators = [torch.Generator().manual_seed(100 + s) for s in range(S)]
     for s, a in enumerate(singles):
         a.generators = [torch.Generator().manual_seed(100 + s)]
@@ -89,6 +90,40 @@ def test_batches_whose_small_tensors_fill_a_vector_are_still_bitwise_the_single_
             state = seed_state(batched, a, s)["modules"]
             for k, v in a.state_dict().items():
                 assert torch.equal(state[k], v), (name, S, s, k)
+
+
+def exact_flags(agent) -> set:
+    """The paths an agent's layers of members and optimisers are on: {True} exact, {False} plain."""
+    layers = {m.exact_members for m in agent.modules() if hasattr(type(m), "exact_members")}
+    return layers | {o.by_member for o in agent.optimizers.values()}
+
+
+@pytest.mark.parametrize("name", list(VARIANTS))
+def test_the_plain_batched_path_is_the_default_and_gives_each_seed_its_update_up_to_rounding(name):
+    singles = [single(name, s) for s in range(3)]
+    assert exact_flags(stack_agents([copy.deepcopy(a) for a in singles])) == {False}
+    assert exact_flags(stack_agents([copy.deepcopy(a) for a in singles], exact=True)) == {True}
+    assert exact_flags(singles[0]) == {True}  # a single agent is never on the plain path
+    batched, singles, metrics = trained(name, steps=3, exact=False)
+    # Adam steps a parameter by about ±lr whatever its gradient's size, so one whose gradient is at rounding
+    # level may step the other way: up to rounding means within 2 lr a step here
+    lr = singles[0].optimizers["actor"].param_groups[0]["lr"]
+    for s, a in enumerate(singles):
+        state = seed_state(batched, a, s)["modules"]
+        for k, v in a.state_dict().items():
+            torch.testing.assert_close(state[k], v, rtol=1e-4, atol=6 * lr, msg=lambda m, k=k: f"{name} {s} {k}: {m}")
+    for mb, ms in metrics:
+        for key in ms[0]:
+            got = torch.stack([mb[key][s].float() for s in range(len(ms))])
+            torch.testing.assert_close(got, torch.stack([m[key].float() for m in ms]), rtol=1e-4, atol=1e-5)
+
+
+def test_the_plain_batched_path_is_deterministic():
+    first, _, m1 = trained("partial", S=4, steps=3, exact=False)
+    again, _, m2 = trained("partial", S=4, steps=3, exact=False)
+    for (k, v), (k2, v2) in zip(first.state_dict().items(), again.state_dict().items()):
+        assert k == k2 and torch.equal(v, v2), k
+    assert all(torch.equal(a[0][k], b[0][k]) for a, b in zip(m1, m2) for k in a[0])
 
 
 def test_the_seeds_differ_so_the_comparison_is_not_of_one_network_copied():
@@ -166,9 +201,9 @@ def first_difference(got: list[dict], want: list[dict]) -> tuple[int, str, str, 
 
 @pytest.mark.parametrize("name", list(VARIANTS))
 def test_each_seed_of_a_batched_run_is_bitwise_the_seed_trained_alone(tmp_path, name):
-    """Collection, updates and evaluation batched over seeds give each seed the metrics.csv of the seed alone,
-    every digit: the epoch-0 row and four epochs, with updates."""
-    cfg = tiny(name)
+    """With seed_identity, collection, updates and evaluation batched over seeds give each seed the metrics.csv
+    of the seed alone, every digit: the epoch-0 row and four epochs, with updates."""
+    cfg = tiny(name, seed_identity=True)
     with Trainer(cfg, tmp_path / "batch", seeds=[3, 5]) as batch:
         batch.run()
     for s in (3, 5):
@@ -178,8 +213,24 @@ def test_each_seed_of_a_batched_run_is_bitwise_the_seed_trained_alone(tmp_path, 
         assert first_difference(got, want) is None, (s, first_difference(got, want))
 
 
+def test_a_batched_run_takes_its_path_from_seed_identity_and_the_plain_one_repeats_itself(tmp_path):
+    cfg = tiny("partial")
+    assert cfg.seed_identity is False
+    runs = []
+    for i, identity in enumerate((False, False, True)):
+        with Trainer(cfg.override(seed_identity=identity), tmp_path / f"batch{i}", seeds=[3, 5]) as batch:
+            assert exact_flags(batch.learner.agent) == {identity}
+            batch.run()
+        runs.append([rows(seed_folder(tmp_path / f"batch{i}", s)) for s in (3, 5)])
+    assert runs[0] == runs[1]  # the plain path, twice: the same metrics, every digit
+    for plain, exact in zip(runs[0], runs[2]):  # and the exact path's up to rounding, while it is small
+        for key in ("loss/phi", "loss/critic", "loss/actor"):
+            got, want = float(plain[2][key]), float(exact[2][key])  # the first epoch with updates
+            assert got == pytest.approx(want, rel=1e-3, abs=1e-5), key
+
+
 def test_a_seed_of_a_batched_run_resumes_alone_on_its_own_stream(tmp_path):
-    cfg = tiny()
+    cfg = tiny(seed_identity=True)
     with Trainer(cfg.override(steps=2400), tmp_path / "batch", seeds=[0, 1]) as batch:
         batch.run()
     train_alone(cfg.override(seed=1), seed_folder(tmp_path / "batch", 1), resume=True)

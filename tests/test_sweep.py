@@ -104,12 +104,14 @@ def test_two_seeds_train_in_their_own_worker_processes_and_average_to_mean_and_s
 
 
 def test_batched_seeds_make_the_runs_a_sweep_of_single_runs_makes(tmp_path, capsys):
-    """--batch-seeds 2 over three seeds: one process trains seeds 0 and 1 together, another seed 2 alone; every
-    run folder holds the metrics of the unbatched sweep, digit for digit, and running it again touches none."""
+    """--batch-seeds 2 over three seeds: one process trains seeds 0 and 1 together, another seed 2 alone; with
+    seed_identity every run folder holds the metrics of the unbatched sweep, digit for digit, and running it
+    again touches none."""
     timing = ("sps", "wall_time")
     rows = lambda run: [{k: v for k, v in r.items() if k not in timing} for r in metric_rows(run)]  # noqa: E731
     batched, single = tmp_path / "batched", tmp_path / "single"
-    assert main(sweep_args(batched, ("metra",), (0, 1, 2), "--workers", "2", "--batch-seeds", "2", *TINY)) == 0
+    identity = [*TINY, "seed_identity=true"]
+    assert main(sweep_args(batched, ("metra",), (0, 1, 2), "--workers", "2", "--batch-seeds", "2", *identity)) == 0
     assert "started  arena-metra-seeds0+1" in capsys.readouterr().out
     assert main(sweep_args(single, ("metra",), (0, 1, 2), "--workers", "2", *TINY)) == 0
     for seed in (0, 1, 2):
@@ -120,7 +122,7 @@ def test_batched_seeds_make_the_runs_a_sweep_of_single_runs_makes(tmp_path, caps
     assert "one seed batch" in (batched / "arena-metra-seed0" / "train.log").read_text()
     before = snapshot(batched)
     capsys.readouterr()
-    assert main(sweep_args(batched, ("metra",), (0, 1, 2), "--batch-seeds", "2", *TINY)) == 0
+    assert main(sweep_args(batched, ("metra",), (0, 1, 2), "--batch-seeds", "2", *identity)) == 0
     assert "3 finished before, 0 to train" in capsys.readouterr().out
     assert {k: v for k, v in snapshot(batched).items() if not str(k).startswith("coverage")} == {
         k: v for k, v in before.items() if not str(k).startswith("coverage")

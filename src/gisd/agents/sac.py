@@ -61,6 +61,10 @@ class Adam(torch.optim.Adam):
     equivariant layer knows its cached weights are stale: `gisd.nn.cache` hooks every optimiser's step to bump
     them.)"""
 
+    by_member = True
+    """Step the parameters whose members are not whole vectors member by member (False: every parameter in
+    one fused call, a seed batch's faster path, each member its run alone up to rounding)."""
+
     def __init__(self, params, lr: float, device: torch.device):
         super().__init__(params, lr=lr, fused=torch.device(device).type in ("cpu", "cuda"))
 
@@ -83,7 +87,7 @@ class Adam(torch.optim.Adam):
         for group in self.param_groups:
             lists = ([], [], [], [], [], [])  # params, grads, exp_avgs, exp_avg_sqs, max_exp_avg_sqs, steps
             has_complex = self._init_group(group, *lists)
-            by_member = [not self.whole_vectors(p) and group["fused"] for p in lists[0]]
+            by_member = [self.by_member and group["fused"] and not self.whole_vectors(p) for p in lists[0]]
             whole = [i for i, m in enumerate(by_member) if not m]
             rest = [i for i, m in enumerate(by_member) if m]
             self._adam(group, has_complex, *([t[i] for i in whole] if t else [] for t in lists))

@@ -22,11 +22,17 @@ import torch
 
 from gisd.agents.networks import MemberTrunks, SkillCritic
 from gisd.agents.skill_discovery import SkillAgent
-from gisd.nn.members import stack_members
+from gisd.nn.members import set_exact_members, stack_members
 
 
-def stack_agents(agents: list[SkillAgent]) -> SkillAgent:
-    """One agent of len(agents) seeds whose seed s is agents[s] (networks, λ, α and optimiser state)."""
+def stack_agents(agents: list[SkillAgent], exact: bool = False) -> SkillAgent:
+    """One agent of len(agents) seeds whose seed s is agents[s] (networks, λ, α and optimiser state).
+
+    :param exact: compute so that each seed's update is bit for bit its agent's alone (member by member where
+        a batched kernel would sum or round otherwise, `gisd.nn.members`, `gisd.agents.sac.Adam`), 3-10 %
+        slower; False (the default): one batched product per layer and one fused Adam call per parameter,
+        each seed its agent alone up to rounding.
+    """
     if not agents:
         raise ValueError("stack_agents needs at least one agent")
     first = agents[0]
@@ -58,7 +64,16 @@ def stack_agents(agents: list[SkillAgent]) -> SkillAgent:
         seeds=len(agents),
     )
     batched.load_training_state(_stack_states([a.training_state() for a in agents], batched.training_state()))
+    set_exact(batched, exact)
     return batched
+
+
+def set_exact(agent: SkillAgent, exact: bool) -> SkillAgent:
+    """The path of a batched agent's layers and optimisers: bit-identical to its seeds alone, or plain."""
+    set_exact_members(agent, exact)  # φ, the actor, the critics and their targets
+    for opt in agent.optimizers.values():
+        opt.by_member = exact
+    return agent
 
 
 class SeedAgents:
@@ -72,10 +87,10 @@ class SeedAgents:
         and param groups of one seed's training state.
     """
 
-    def __init__(self, agents: list[SkillAgent], generators: list[torch.Generator]):
+    def __init__(self, agents: list[SkillAgent], generators: list[torch.Generator], exact: bool = False):
         self.seeds = len(agents)
         self.template = agents[0]
-        self.agent = agents[0] if self.seeds == 1 else stack_agents(agents)
+        self.agent = agents[0] if self.seeds == 1 else stack_agents(agents, exact=exact)
         self.agent.generators = list(generators)
         self.skill_dim = self.template.skill_dim
 

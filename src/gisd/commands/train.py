@@ -41,7 +41,8 @@ def register(sub) -> None:
         nargs="+",
         metavar="SEED",
         help="train these seeds of the configuration in one process, their updates batched into one "
-        "step: OUT/seed<N> is each seed's ordinary run folder (default OUT runs/PRESET-seeds)",
+        "step: OUT/seed<N> is each seed's ordinary run folder, with the metrics the seed has alone up to "
+        "rounding (digit for digit with --set seed_identity=true) (default OUT runs/PRESET-seeds)",
     )
     p.add_argument("--out", type=_folder, help="run folder (default runs/PRESET-seedN)")
     p.add_argument("--device", help="auto (default), cpu, cuda, cuda:N")

@@ -117,6 +117,9 @@ class EquivariantLinear(AssembledModule):
     :param members: E independent layers in one (`gisd.nn.members`): θ is (E, n_params), W (E, out, in).
     """
 
+    exact_members = True
+    """Each member bit for bit the layer alone (`gisd.nn.members.member_linear`'s `exact`)."""
+
     def __init__(
         self,
         rep_in: Representation,
@@ -250,15 +253,15 @@ class EquivariantLinear(AssembledModule):
                 f"EquivariantLinear expects inputs of size {self.in_features} (rep_in {self.rep_in.name}), "
                 f"got a last axis of size {x.shape[-1]}"
             )
-        device = x.device.type
+        device, exact = x.device.type, self.exact_members
         if torch.is_autocast_enabled(device) and not self.full_precision:
             W, b = self.low_precision_weights(torch.get_autocast_dtype(device))
-            return member_linear(x, W, b)
+            return member_linear(x, W, b, exact)
         W, b = self.weights()
         if self.full_precision and torch.is_autocast_enabled(device):
             with no_autocast(device):
-                return member_linear(x.to(W.dtype), W, b)
-        return member_linear(x, W, b)
+                return member_linear(x.to(W.dtype), W, b, exact)
+        return member_linear(x, W, b, exact)
 
     def low_precision_weights(self, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor | None]:
         """(W, b) in `dtype` for an autocast pass: W cast once per parameter change (autocast itself would

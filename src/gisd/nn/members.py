@@ -6,7 +6,9 @@ for bit what the same layer alone would give, so an ensemble of E networks is E 
 That holds where one batched matmul sums each member's product as a single matmul does; where CPU kernels
 sum otherwise (a single output, a few rows, and on AVX2 the weight gradient of a layer with few inputs or
 few outputs), `member_linear` computes member by member instead. tests/test_members.py and tests/test_seeds.py check it on
-the machine they run on.
+the machine they run on. A layer whose `exact_members` is False (`set_exact_members`; a seed batch's networks
+unless `seed_identity` is set) always takes the one batched product: faster, each member the layer alone up to
+rounding.
 
 A 2-D input to a one-member layer gives a 2-D output, so a single network reads as an ordinary one.
 Networks with members are built by building each member as a one-member network (its own initialisation,
@@ -31,8 +33,11 @@ FEW_OUTPUTS = 16
 """Below this many output features, a layer of members computes member by member (see `member_linear`)."""
 
 
-def member_linear(x: torch.Tensor, W: torch.Tensor, b: torch.Tensor | None) -> torch.Tensor:
-    """y[e] = x[e] W[e]ᵀ + b[e] for W (E, out, in); x is (E, B, in), or (B, in) shared by all members."""
+def member_linear(x: torch.Tensor, W: torch.Tensor, b: torch.Tensor | None, exact: bool = True) -> torch.Tensor:
+    """y[e] = x[e] W[e]ᵀ + b[e] for W (E, out, in); x is (E, B, in), or (B, in) shared by all members.
+
+    :param exact: keep each member bit for bit the layer alone (member by member where a batched product would
+        sum otherwise); False: always one batched product."""
     E = W.shape[0]
     if x.dim() == 2:
         if E == 1:  # (squeeze, not W[0]: the backward of a select fills a zero tensor of W's shape, then copies)
@@ -40,7 +45,7 @@ def member_linear(x: torch.Tensor, W: torch.Tensor, b: torch.Tensor | None) -> t
         x = x.expand(E, *x.shape)
     if x.shape[0] != E:
         raise ValueError(f"an input of {x.shape[0]} members for a layer of {E}")
-    if W.shape[1] < FEW_OUTPUTS or x.shape[1] < FEW_ROWS or W.shape[2] < FEW_INPUTS:
+    if exact and (W.shape[1] < FEW_OUTPUTS or x.shape[1] < FEW_ROWS or W.shape[2] < FEW_INPUTS):
         # A single output (a critic's value) is a matrix-vector product, and a few rows (acting on a handful of
         # environments) a small one, which BLAS sums in another order than a batched matrix product. So, on
         # AVX2 CPUs, is the weight gradient of a layer with few inputs (a network's first layer: an observation
@@ -88,6 +93,9 @@ class MemberLinear(nn.Module):
         layers, see `gisd.nn.precision`).
     """
 
+    exact_members = True
+    """Each member bit for bit the layer alone (`member_linear`'s `exact`); `set_exact_members` changes it."""
+
     def __init__(
         self, in_features: int, out_features: int, bias: bool = True, members: int = 1, full_precision: bool = False
     ):
@@ -114,11 +122,19 @@ class MemberLinear(nn.Module):
             )
         if self.full_precision and torch.is_autocast_enabled(x.device.type):
             with no_autocast(x.device.type):
-                return member_linear(x.to(self.weight.dtype), self.weight, self.bias)
-        return member_linear(x, self.weight, self.bias)
+                return member_linear(x.to(self.weight.dtype), self.weight, self.bias, self.exact_members)
+        return member_linear(x, self.weight, self.bias, self.exact_members)
 
     def extra_repr(self) -> str:
         return f"{self.in_features} → {self.out_features}, members={self.members}, bias={self.bias is not None}"
+
+
+def set_exact_members(module: nn.Module, exact: bool) -> nn.Module:
+    """Set `exact_members` on every layer of members in `module` (MemberLinear, EquivariantLinear)."""
+    for m in module.modules():
+        if hasattr(type(m), "exact_members"):
+            m.exact_members = exact
+    return module
 
 
 def init_linear(layer: nn.Module, init: str, gain: float = 1.0) -> nn.Module:

@@ -108,6 +108,11 @@ class ExecutionSettings:
     once bf16 is measured to learn as fp32 does, else fp32 (`gisd.nn.precision.resolve_precision`; the run's
     provenance.json records which it used and why). bf16 pays off on GPUs and on CPUs with AMX or AVX-512
     BF16; elsewhere it is slower. Acting and evaluation always run in float32."""
+    seed_identity: bool = False
+    """A seed batch (`--seeds`) computes member by member where a batched kernel would sum or round otherwise,
+    so that each seed's metrics are its run's alone, digit for digit, and a seed of a batch resumes alone
+    bit for bit (3-10 % slower updates, `benchmarks/bench_seed_identity.py`). False: the plain batched path,
+    deterministic on its machine, each seed its run alone up to rounding. Single runs are the same either way."""
     compile: bool = False
     """torch.compile the networks (φ, actor, critics, targets; `nn.Module.compile`, the backward through
     AOTAutograd). Meant for GPUs; on a CPU it was measured slower (`benchmarks/bench_seeds.py --compile`),
@@ -143,7 +148,7 @@ class Config(EvaluationSettings, ExecutionSettings, NetworkSettings, MethodSetti
     """Everything that defines a skill-discovery run, in the sections of `SECTIONS`. Saved as `config.json`
     in the run folder. The defaults are METRA's (official code, state-based Ant)."""
 
-    before_fields: ClassVar[dict] = {**RunConfig.before_fields, "policy_head_scale": 1.0}
+    before_fields: ClassVar[dict] = {**RunConfig.before_fields, "policy_head_scale": 1.0, "seed_identity": True}
 
     def validate(self) -> None:
         """UserError naming the first field that is out of its range."""

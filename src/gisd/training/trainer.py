@@ -10,8 +10,9 @@ An epoch is `num_envs` episodes per seed collected side by side with one batched
 learner (`gisd.agents.seeds.SeedAgents`) acts for every seed in one batch of S × num_envs environments (block
 k reset as seed k's own batch would be), takes each seed's batch from its own buffer and updates all of them in
 one step, and evaluates them in one batch of S × eval_skills (`gisd.training.rollouts`). Each seed samples its
-noise from a generator of its own that continues torch's stream after its networks are built, so on a CPU every
-seed's metrics are bit for bit those of the same seed trained alone.
+noise from a generator of its own that continues torch's stream after its networks are built, so each seed's
+metrics are those of the same seed trained alone: up to rounding on the default plain path, and on a CPU bit
+for bit with `seed_identity` (`gisd.agents.seeds.stack_agents`).
 
 Each seed's folder holds config.json, metrics.csv, TensorBoard events (tb/), checkpoints (ckpt_<epoch>.pt,
 rotated) and the latest skill plot (skills.png). Everything a resumed run needs is in the checkpoint —
@@ -118,7 +119,7 @@ class Trainer(Rollouts, EpochLoop):
             self.env.close()
             raise
         super().__init__(cfg.override(seed=seeds[0]), records, device, resume)
-        self.learner = SeedAgents(agents, [r.generator for r in records])
+        self.learner = SeedAgents(agents, [r.generator for r in records], exact=cfg.seed_identity)
         if cfg.compile:
             compile_networks(self.learner.agent)
         self.coverage_region = declared(cfg.env, "coverage_region")
