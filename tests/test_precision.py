@@ -214,6 +214,7 @@ CPUINFO_AVX2 = "processor\t: 0\nflags\t\t: fpu sse2 avx2 fma\n"
 def test_auto_precision_stays_fp32_until_bf16_is_measured_to_learn_as_fp32(monkeypatch):
     from gisd.nn import precision
 
+    monkeypatch.setattr(precision, "BF16_LEARNS_AS_FP32", None)  # before the measurement
     cpu = torch.device("cpu")
     assert precision.resolve_precision("fp32", cpu, CPUINFO_BF16) == ("fp32", "asked for")
     assert precision.resolve_precision("bf16", cpu, CPUINFO_AVX2) == ("bf16", "asked for")
@@ -241,6 +242,7 @@ def test_a_run_records_the_precision_auto_chose_and_why(tmp_path, monkeypatch):
     cfg = preset("arena-metra").override(steps=800, threads=1, progress=False)
     assert cfg.precision == "auto"  # the default
     monkeypatch.setattr(precision, "bf16_units", lambda cpuinfo=None: ["amx_bf16"])
+    monkeypatch.setattr(precision, "BF16_LEARNS_AS_FP32", None)
     with Trainer(cfg, tmp_path / "fp32") as t:
         assert t.learner.agent.precision == "fp32"
     data = json.loads((tmp_path / "fp32" / "provenance.json").read_text())
@@ -250,3 +252,30 @@ def test_a_run_records_the_precision_auto_chose_and_why(tmp_path, monkeypatch):
         assert t.learner.agent.precision == "bf16"  # the agent computes in what provenance.json says
     data = json.loads((tmp_path / "bf16" / "provenance.json").read_text())
     assert data["precision"] == "bf16" and "learn as fp32" in data["precision_reason"]
+
+
+def test_the_bf16_verdict_is_the_committed_experiments():
+    """BF16_LEARNS_AS_FP32 is what docs/results/precision's runs give under the test fixed before them: exact
+    permutation tests of final coverage and AUC, bf16 against fp32, 4 seeds each of GISD and METRA on the maze;
+    True when none of the 4 gives p < 0.05."""
+    from pathlib import Path
+
+    from gisd.evaluation import statistics as st
+    from gisd.evaluation.report_runs import metric_series
+    from gisd.nn import precision
+
+    root = Path(__file__).resolve().parents[1] / "docs" / "results" / "precision"
+    p_values = []
+    for method in ("maze-gisd", "maze-metra"):
+        per = {}
+        for p in ("fp32", "bf16"):
+            runs = sorted(d for d in (root / f"{method}-{p}").glob("seed*") if d.is_dir())
+            assert len(runs) == 4, (method, p)
+            curves = [metric_series(r, "coverage") for r in runs]
+            assert all(x[-1] >= 300_000 for x, _ in curves)
+            per[p] = [(y[-1], st.area_under_curve(x, y)) for x, y in curves]
+        for j in (0, 1):
+            test = st.permutation_test([v[j] for v in per["bf16"]], [v[j] for v in per["fp32"]])
+            assert test.exact and test.floor == pytest.approx(2 / 70)
+            p_values.append(test.p)
+    assert precision.BF16_LEARNS_AS_FP32 is (min(p_values) >= 0.05)

@@ -35,9 +35,13 @@ BF16_UNITS = ("amx_bf16", "avx512_bf16")
 on an Intel Xeon with avx512_bf16 and no AMX, bf16 ran at 79.7 GFLOP/s at 2048² against fp32's 144.9
 (`benchmarks/bench_limits.py`, one thread), so `auto` counts AMX alone."""
 
-BF16_LEARNS_AS_FP32: bool | None = None
-"""Whether bf16 updates are measured to learn as fp32 ones do (4 maze seeds of each to 300k steps and an Ant
-seed of each, README: Speed); None: not measured yet. Until it is True, `auto` never picks bf16."""
+BF16_LEARNS_AS_FP32: bool | None = True
+"""Whether bf16 updates are measured to learn as fp32 ones do; None: not measured, False: measured to differ.
+Until it is True, `auto` never picks bf16. Set from `docs/results/precision/` (4 maze seeds of GISD and of METRA
+in each precision to 300k env steps, and an Ant seed of each): none of the 4 tests fixed before the runs, exact
+permutation tests of final coverage and AUC, gives p < 0.05 (smallest 0.26), which at 4 seeds a side leaves
+differences of up to about a third of the coverage open (the intervals there); tests/test_precision.py
+recomputes the verdict from the committed runs."""
 
 
 def bf16_units(cpuinfo: str | None = None) -> list[str]:
