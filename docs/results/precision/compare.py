@@ -19,6 +19,7 @@ import numpy as np
 from gisd.evaluation import plots
 from gisd.evaluation import statistics as st
 from gisd.evaluation.report_runs import metric_series
+from gisd.evaluation.report_seeds import aggregate_curves
 
 
 def seed_dirs(folder: Path) -> list[Path]:
@@ -34,14 +35,6 @@ def numbers(run: Path) -> tuple[float, float]:
 
 def interval(iv) -> str:
     return "–" if iv is None else f"[{iv[0]:.4g}, {iv[1]:.4g}]"
-
-
-def mean_curve(runs: list[Path]) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    series = [metric_series(r, "coverage") for r in runs]
-    x = series[0][0]
-    ys = np.stack([np.interp(x, sx, sy) for sx, sy in series])
-    se = ys.std(axis=0, ddof=1) / np.sqrt(len(runs)) if len(runs) > 1 else None
-    return x, ys.mean(axis=0), se
 
 
 def main(root: Path) -> None:
@@ -64,7 +57,7 @@ def main(root: Path) -> None:
                 f"| {part} | {p} | {len(v)} | {finals} | {v[:, 0].mean():.4g} {interval(st.bootstrap_interval(v[:, 0]))}"
                 f" | {v[:, 1].mean():.4g} {interval(st.bootstrap_interval(v[:, 1]))} |"
             )
-            curves[f"{part} {p}"] = mean_curve(got[p])
+            curves.update(aggregate_curves(got[p], label=lambda cfg, name=f"{part} {p}": name))
         if min(len(v) for v in values.values()) >= 2:
             for j, measure in enumerate(("final coverage", "AUC")):
                 a, b = values["bf16"][:, j], values["fp32"][:, j]
