@@ -5,7 +5,8 @@
 Per run (a folder RUN with RUN/eval-summary.json and RUN/downstream-multigoal*/transfer.json, made by
 downstream.sh): the skill set's asymmetry and orbit error from `gisd eval --orbit`; with goals everywhere, the
 high level's mean return over the 64 transfer episodes beside a random skill's and standing still's on the same
-episodes, with the episode-level permutation p of policy against random skill; trained on quadrant 1 only, its
+episodes, with the episode-level permutation p of policy against random skill (Monte-Carlo, 9,999 draws:
+0.0002 is its floor); trained on quadrant 1 only, its
 return there and on the three unseen quadrants, with the orbit test's p (trained quadrant against its images).
 The preset is the run's name without its seed; tests over seeds wait for the sweep's seeds.
 """
