@@ -7,6 +7,7 @@ import json
 import shutil
 import sys
 import types
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -377,6 +378,105 @@ def test_report_tests_gisd_against_metra_and_reads_the_skill_set_asymmetry(tmp_p
     symmetry = table(md, "method | orbit error, z-indexed (scaled state) [95 % CI]")
     assert symmetry["arena metra"][1].startswith("1.2 [1.2, 1.2], step 100, 3/3 seeds")
     assert symmetry["arena metra"][2].startswith("0.21 [") and symmetry["arena gisd-equivariant"][2] == "0 [0, 0]"
+
+
+def transfer_json(folder, trained_on, *, everywhere=None, trained=None, images=None):
+    """A downstream folder with metrics.csv and a transfer.json as `evaluate_transfer` writes it: on goals
+    everywhere (policy, random skill, stand still) or, trained on quadrant `trained_on`, its orbit test."""
+    folder.mkdir(parents=True)
+    (folder / "metrics.csv").write_text("env_steps,return\n1000,1.0\n")
+    ret = lambda r: {"return": r, "stderr": 0.5}  # noqa: E731
+    policy, random_skill, stand_still = everywhere or (0.0, 0.0, 0.0)
+    data = {
+        "method": "gisd",
+        "trained_on": trained_on,
+        "episodes": 64,
+        "quadrants": {"all": {**ret(policy), "random_skill": ret(random_skill), "stand_still": ret(stand_still)}},
+    }
+    if trained_on != "all":
+        data["orbit_test"] = {"trained": 1, "images": [2, 3, 4], "return_trained": trained, "return_images": images}
+    (folder / "transfer.json").write_text(json.dumps(data))
+
+
+def test_report_gives_downstream_returns_and_transfer_over_seeds_and_tests_them(tmp_path):
+    gisd = [((30, 10, 9), (20, 21)), ((32, 10, 9), (20, 19)), ((34, 10, 9), (20, 20))]
+    metra = [((10, 5, 9), (20, 5)), ((12, 6, 9), (22, 6)), ((14, 7, 9), (24, 7))]
+    for algo, numbers in (("gisd", gisd), ("metra", metra)):
+        for seed, (everywhere, (trained, images)) in enumerate(numbers):
+            run = fake_run(tmp_path / f"{algo}{seed}", algo, seed, [5, 10])
+            transfer_json(run / "downstream-multigoal", "all", everywhere=everywhere)
+            transfer_json(run / "downstream-multigoal-q1", "1", trained=trained, images=images)
+    write_report(tmp_path, references=False)
+    md = (tmp_path / "report.md").read_text()
+    down = table(md, "method | goals everywhere: return [95 % CI]")
+    assert [c.split(" [")[0] for c in down["arena gisd-equivariant"][1:]] == ["32", "10", "9", "20", "20", "0"]
+    assert [c.split(" [")[0] for c in down["arena metra"][1:]] == ["12", "6", "9", "22", "6", "-16"]
+    assert "trained on quadrant 1: return there" in md and down["arena metra"][6].endswith(", 3/3 seeds")
+    rows = [row for row in md.splitlines() if row.startswith("| arena gisd-equivariant vs arena metra |")]
+    measures = {c[1]: c for c in ([x.strip() for x in row.strip("|").split("|")] for row in rows)}
+    assert measures["downstream return, goals everywhere"][2] == "20"  # 32 − 12
+    assert measures["downstream return minus a random skill's"][2] == "16"  # (32 − 10) − (12 − 6)
+    assert measures["transfer: images − trained quadrant return"][2] == "16"  # 0 − (−16)
+    # every seed apart: the exact floor 2 / C(6, 3) = 0.1 for each; one comparison a measure: Holm within it is p
+    gap = measures["transfer: images − trained quadrant return"]
+    assert gap[4] == "0.1 (the floor)" and gap[8] == "0.1 (1 test)"
+    with open(tmp_path / "report" / "seeds_arena.csv") as f:
+        seeds = list(csv.DictReader(f))
+    assert [r["transfer_gap"] for r in seeds] == ["1.0", "-1.0", "0.0", "-15.0", "-16.0", "-17.0"]
+    assert [r["downstream_random_skill"] for r in seeds] == ["10.0"] * 3 + ["5.0", "6.0", "7.0"]
+
+
+def test_holm_within_a_measure_corrects_over_that_measures_comparisons_only():
+    from gisd.evaluation import statistics as st
+    from gisd.evaluation.report_seeds import SeedNumbers
+    from gisd.evaluation.report_tables import comparison_table
+
+    def seeds(finals, aucs):
+        return [SeedNumbers(Path(f"r{i}"), i, 100.0, f, None, a, None) for i, (f, a) in enumerate(zip(finals, aucs))]
+
+    numbers = {
+        "x gisd-equivariant": seeds([30, 31, 32], [1, 5, 9]),
+        "x gisd-plain": seeds([20, 22, 21], [2, 6, 8]),
+        "x metra": seeds([10, 11, 12], [3, 4, 7]),
+    }
+    algos = {"x gisd-equivariant": "gisd", "x gisd-plain": "gisd", "x metra": "metra"}
+    rows = [[c.strip() for c in r.strip("|").split("|")] for r in comparison_table(numbers, algos) if r[:3] == "| x"]
+    for measure, key in (("final coverage (cells)", "final"), ("AUC (cells)", "auc")):
+        mine = [r for r in rows if r[1] == measure]
+        assert len(mine) == 3
+        ps = [
+            st.permutation_test([getattr(n, key) for n in numbers[a]], [getattr(n, key) for n in numbers[b]]).p
+            for a, b in (r[0].split(" vs ") for r in mine)
+        ]
+        assert [r[8] for r in mine] == [f"{p:.2g} (3 tests)" for p in st.holm_adjusted(ps)]
+    every = st.holm_adjusted(
+        [
+            st.permutation_test([getattr(n, k) for n in numbers[a]], [getattr(n, k) for n in numbers[b]]).p
+            for a, b in (r[0].split(" vs ") for r in rows[::2])
+            for k in ("final", "auc")
+        ]
+    )
+    assert sorted(r[7] for r in rows) == sorted(f"{p:.2g}" for p in every)
+
+
+@pytest.mark.parametrize("damage", ["not json", "no orbit test", "two of a kind"])
+def test_report_refuses_a_downstream_evaluation_it_cannot_read_or_choose(tmp_path, capsys, damage):
+    run = fake_run(tmp_path / "g0", "gisd", 0, [5, 10])
+    transfer_json(run / "downstream-multigoal", "all", everywhere=(3, 2, 1))
+    if damage == "not json":
+        (run / "downstream-multigoal" / "transfer.json").write_text("{cut")
+    elif damage == "no orbit test":
+        transfer_json(run / "downstream-q1", "1", trained=1, images=2)
+        path = run / "downstream-q1" / "transfer.json"
+        path.write_text(json.dumps({k: v for k, v in json.loads(path.read_text()).items() if k != "orbit_test"}))
+    else:
+        transfer_json(run / "downstream-multigoal-2", "all", everywhere=(3, 2, 1))
+    err = one_line_error(capsys, ["report", str(tmp_path), "--no-references"])
+    if damage == "two of a kind":
+        assert "two downstream evaluations trained on every goal" in err and "downstream-multigoal-2" in err
+    else:
+        assert "does not read as a downstream evaluation" in err and "transfer.json" in err
+    assert not (tmp_path / "report.md").exists()
 
 
 @pytest.mark.parametrize("mismatch", ["config steps", "steps reached"])

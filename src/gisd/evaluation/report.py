@@ -4,7 +4,8 @@ A run folder is a folder with config.json and metrics.csv. Runs are grouped by m
 METRA and (env, algo, policy) for GISD. For each environment the report gives every method's final
 coverage per seed, its mean and interquartile mean (IQM) with 95 % bootstrap intervals, the area under
 its coverage curve, the env steps it needs to reach fixed coverage levels, its symmetry (the z-indexed
-orbit error beside the skill set's asymmetry) and a permutation test of each GISD method against METRA
+orbit error beside the skill set's asymmetry), its downstream returns and transfer (transfer.json of the
+downstream runs in its run folders) and a permutation test of each GISD method against METRA
 (the statistics are `gisd.evaluation.statistics`). The figures shade ± standard error over seeds, as the
 paper does, and draw the coverage of a random policy and of straight-line open-loop skills
 (`gisd.evaluation.baselines`) as reference lines; the coverage levels default to multiples of the latter.
@@ -52,6 +53,7 @@ from gisd.evaluation.report_runs import (
     read_config,
     read_metrics,
     read_orbit,
+    read_transfer,
     run_label,
     step_budget,
 )
@@ -72,6 +74,7 @@ from gisd.evaluation.report_tables import (
     is_baseline_method,
     reach_table,
     symmetry_table,
+    transfer_table,
 )
 from gisd.runs.checkpoint import atomic_write_text
 
@@ -102,6 +105,7 @@ __all__ = [
     "read_config",
     "read_metrics",
     "read_orbit",
+    "read_transfer",
     "run_label",
     "seed_numbers",
     "step_budget",
@@ -231,6 +235,7 @@ def _env_section(
     md += symmetry_table(numbers)
     md += comparison_table(numbers, algos)
     md += downstream_table(numbers, downstream)
+    md += transfer_table(numbers)
     md += [f"Per-seed numbers: [{REPORT_DIR}/seeds_{env}.csv]({REPORT_DIR}/seeds_{env}.csv)", ""]
     md += curve_figures(env, groups, refs, figures)
     md += orbit_figure(env, groups, figures)

@@ -96,6 +96,58 @@ def final_value(run: Path, column: str) -> tuple[float, float] | None:
     return (float(x[-1]), float(y[-1])) if len(x) else None
 
 
+TRANSFER_FILE = "transfer.json"
+"""A downstream run's final evaluation (`gisd.downstream.transfer.evaluate_transfer`), in RUN/downstream*/."""
+
+
+def read_transfer(run: Path) -> dict | None:
+    """What the downstream evaluations inside a run folder (RUN/downstream*/transfer.json) say of its skills.
+
+    {"everywhere": {"return", "random_skill", "stand_still"}}: the mean returns on unrestricted goals of the high
+    level trained on every goal (`trained_on` "all") and of the two references on the same episodes;
+    {"transfer": {"trained_on", "return_trained", "return_images", "gap"}}: of the high level trained on one
+    quadrant, its mean return there, on the quadrant's images under the group, and images − trained. A key is
+    missing where the run has no such evaluation; None where it has neither.
+
+    :raises UserError: a transfer.json that does not read as one, or two evaluations of one kind in one run
+        (which of them a report should count is then the user's choice).
+    """
+    found: dict[str, tuple[Path, dict]] = {}
+    for path in sorted(Path(run).glob(f"downstream*/{TRANSFER_FILE}")):
+        try:
+            data = json.loads(path.read_text())
+            kind, numbers = _transfer_numbers(data)
+        except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+            raise UserError(f"{path} does not read as a downstream evaluation ({type(exc).__name__}: {exc})") from None
+        if kind in found:
+            raise UserError(
+                f"{run} has two downstream evaluations trained on "
+                f"{'every goal' if kind == 'everywhere' else 'one quadrant'}: {found[kind][0]} and {path}; "
+                "move one out of the run folder"
+            )
+        found[kind] = (path, numbers)
+    return {kind: numbers for kind, (_, numbers) in found.items()} or None
+
+
+def _transfer_numbers(data: dict) -> tuple[str, dict]:
+    if data["trained_on"] == "all":
+        every = data["quadrants"]["all"]
+        return "everywhere", {
+            "return": float(every["return"]),
+            "random_skill": float(every["random_skill"]["return"]),
+            "stand_still": float(every["stand_still"]["return"]),
+        }
+    test = data["orbit_test"]
+    trained, images = float(test["return_trained"]), test["return_images"]
+    images = None if images is None else float(images)
+    return "transfer", {
+        "trained_on": data["trained_on"],
+        "return_trained": trained,
+        "return_images": images,
+        "gap": None if images is None else images - trained,
+    }
+
+
 def read_orbit(run: Path) -> dict | None:
     path = Path(run) / EVAL_DIR / "orbit.json"
     try:

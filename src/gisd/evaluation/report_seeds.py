@@ -13,7 +13,15 @@ import numpy as np
 
 from gisd.evaluation import statistics as st
 from gisd.evaluation.report_format import relative
-from gisd.evaluation.report_runs import final_value, group_runs, metric_series, read_config, read_orbit, run_label
+from gisd.evaluation.report_runs import (
+    final_value,
+    group_runs,
+    metric_series,
+    read_config,
+    read_orbit,
+    read_transfer,
+    run_label,
+)
 from gisd.runs.checkpoint import atomic_write_text
 from gisd.training.config import Config
 
@@ -77,6 +85,8 @@ class SeedNumbers:
     orbit: dict | None
     dead_ends: float | None = None
     """Dead ends the skills reach at the last evaluation, where the environment declares them (the maze)."""
+    transfer: dict | None = None
+    """The downstream evaluations inside the run folder (`report_runs.read_transfer`)."""
 
 
 def seed_numbers(run: Path, auc_range: tuple[float, float] | None) -> SeedNumbers:
@@ -92,6 +102,7 @@ def seed_numbers(run: Path, auc_range: tuple[float, float] | None) -> SeedNumber
         auc,
         read_orbit(run),
         dead_ends[1] if dead_ends else None,
+        read_transfer(run),
     )
 
 
@@ -147,12 +158,19 @@ def write_seeds_csv(numbers: dict[str, list[SeedNumbers]], levels: list[float], 
             "orbit_error",
             "set_asymmetry_cells",
             "set_asymmetry_trajectories",
+            "downstream_return",
+            "downstream_random_skill",
+            "downstream_stand_still",
+            "transfer_return_trained",
+            "transfer_return_images",
+            "transfer_gap",
         ]
         + [f"steps_to_{lv:.4g}" for lv in levels]
     )
     for name, ns in numbers.items():
         for n in ns:
             o = n.orbit or {}
+            every, moved = (n.transfer or {}).get("everywhere", {}), (n.transfer or {}).get("transfer", {})
             x, y = metric_series(n.run, "coverage")
             w.writerow(
                 [name, relative(n.run, root), n.seed]
@@ -167,6 +185,12 @@ def write_seeds_csv(numbers: dict[str, list[SeedNumbers]], levels: list[float], 
                         o.get("orbit_error"),
                         o.get("set_asymmetry_cells"),
                         o.get("set_asymmetry_trajectories"),
+                        every.get("return"),
+                        every.get("random_skill"),
+                        every.get("stand_still"),
+                        moved.get("return_trained"),
+                        moved.get("return_images"),
+                        moved.get("gap"),
                         *(st.steps_to_reach(x, y, lv) for lv in levels),
                     )
                 ]

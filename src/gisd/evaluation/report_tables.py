@@ -117,12 +117,24 @@ def symmetry_table(numbers: dict[str, list[SeedNumbers]]) -> list[str]:
     ] + md_table(head, rows)
 
 
+def _transfer(n: SeedNumbers, kind: str, key: str) -> float | None:
+    return ((n.transfer or {}).get(kind) or {}).get(key)
+
+
+def _over_random_skill(n: SeedNumbers) -> float | None:
+    every = (n.transfer or {}).get("everywhere")
+    return every["return"] - every["random_skill"] if every else None
+
+
 COMPARED = {
     "final coverage (cells)": lambda n: n.final,
     "AUC (cells)": lambda n: n.auc,
     "dead ends reached": lambda n: n.dead_ends,
     "skill-set asymmetry, cells": lambda n: (n.orbit or {}).get("set_asymmetry_cells"),
     "skill-set asymmetry, trajectories": lambda n: (n.orbit or {}).get("set_asymmetry_trajectories"),
+    "downstream return, goals everywhere": lambda n: _transfer(n, "everywhere", "return"),
+    "downstream return minus a random skill's": _over_random_skill,
+    "transfer: images − trained quadrant return": lambda n: _transfer(n, "transfer", "gap"),
 }
 """The measures on which each GISD method is tested against METRA."""
 
@@ -168,8 +180,12 @@ def comparison_table(numbers: dict[str, list[SeedNumbers]], algos: dict[str, str
         return []
     done = [t for t in tests if t is not None]
     holm = iter(st.holm_adjusted([t.p for t in done]))
+    measures = [row[1] for row, test in zip(rows, tests, strict=True) if test is not None]
+    within = {m: iter(st.holm_adjusted([t.p for t, n in zip(done, measures) if n == m])) for m in set(measures)}
     for row, test in zip(rows, tests, strict=True):
         row.append(num(next(holm), 2) if test else "–")
+        k = measures.count(row[1])
+        row.append(f"{num(next(within[row[1]]), 2)} ({k} test{'s' if k > 1 else ''})" if test else "–")
     head = [
         "comparison (A vs B)",
         "measure",
@@ -179,6 +195,7 @@ def comparison_table(numbers: dict[str, list[SeedNumbers]], algos: dict[str, str
         "test",
         "smallest attainable p",
         f"Holm-adjusted p (over the {len(done)} tests)",
+        "Holm-adjusted p within its measure",
     ]
     return [
         "Each GISD method against METRA, and the GISD methods against each other: two-sided permutation test of "
@@ -188,7 +205,51 @@ def comparison_table(numbers: dict[str, list[SeedNumbers]], algos: dict[str, str
         "2 / C(n + m, n) for an exact test with n and m seeds and the resolution 2 / (draws + 1) for a "
         "Monte-Carlo one; a p marked (the floor) is that smallest value. The last column corrects for the "
         "table's tests together (Holm's step-down method, family-wise error rate): read an uncorrected p below "
-        "0.05 whose adjusted p is not as a lead, not as a finding.",
+        "0.05 whose adjusted p is not as a lead, not as a finding. The last corrects within each measure only, "
+        "over its comparisons: the family for a protocol that names one measure per claim in advance (with n "
+        "tests the smallest adjusted p is n times the floor, so a table of many measures over few seeds can "
+        "reject nothing as a whole).",
+        "",
+    ] + md_table(head, rows)
+
+
+def transfer_table(numbers: dict[str, list[SeedNumbers]]) -> list[str]:
+    """The downstream evaluations (transfer.json) over seeds: the return on unrestricted goals beside the random
+    skill's and standing still's on the same episodes, and the return of a high level trained on one quadrant
+    there and on its images under the group."""
+    if not any(n.transfer for ns in numbers.values() for n in ns):
+        return []
+    columns = [
+        ("everywhere", "return"),
+        ("everywhere", "random_skill"),
+        ("everywhere", "stand_still"),
+        ("transfer", "return_trained"),
+        ("transfer", "return_images"),
+        ("transfer", "gap"),
+    ]
+    rows = []
+    for name, ns in numbers.items():
+        cells = []
+        for kind, key in columns:
+            vals = [v for v in (_transfer(n, kind, key) for n in ns) if v is not None]
+            cells.append(estimate(vals) + (f", {len(vals)}/{len(ns)} seeds" if vals else ""))
+        rows.append([name, *cells])
+    trained_on = sorted({str(_transfer(n, "transfer", "trained_on")) for ns in numbers.values() for n in ns} - {"None"})
+    quadrant = f"quadrant {'/'.join(trained_on)}" if trained_on else "one quadrant"
+    head = [
+        "method",
+        "goals everywhere: return [95 % CI]",
+        "random skill [95 % CI]",
+        "stand still [95 % CI]",
+        f"trained on {quadrant}: return there [95 % CI]",
+        "on its images under the group [95 % CI]",
+        "images − trained [95 % CI]",
+    ]
+    return [
+        "Downstream evaluation (each run's downstream*/transfer.json): the deterministic high level's mean return "
+        "over its evaluation episodes, one number per seed, and on the same episodes a random skill's and "
+        "standing still's; then the high level trained on one quadrant's goals only, on that quadrant and on "
+        "its images under the group, which it never saw.",
         "",
     ] + md_table(head, rows)
 
@@ -205,6 +266,6 @@ def downstream_table(numbers: dict[str, list[SeedNumbers]], downstream: dict) ->
             vals = [downstream[t][str(n.run)] for n in ns if str(n.run) in downstream[t]]
             row.append(estimate(vals) + (f", {len(vals)}/{len(ns)} seeds" if vals else ""))
         rows.append(row)
-    return ["Downstream: the final return of each high-level run over the frozen skills.", ""] + md_table(
+    return ["Downstream: the last return each high-level run logged in training (its metrics.csv).", ""] + md_table(
         ["method"] + [f"downstream return ({t}) [95 % CI]" for t in tasks], rows
     )
