@@ -103,8 +103,9 @@ TRANSFER_FILE = "transfer.json"
 def read_transfer(run: Path) -> dict | None:
     """What the downstream evaluations inside a run folder (RUN/downstream*/transfer.json) say of its skills.
 
-    {"everywhere": {"return", "random_skill", "stand_still"}}: the mean returns on unrestricted goals of the high
-    level trained on every goal (`trained_on` "all") and of the two references on the same episodes;
+    {"everywhere": {"return", "random_skill", "stand_still", "over_random_skill"}}: the mean returns on
+    unrestricted goals of the high level trained on every goal (`trained_on` "all") and of the two references on
+    the same episodes, and return − random_skill;
     {"transfer": {"trained_on", "return_trained", "return_images", "gap"}}: of the high level trained on one
     quadrant, its mean return there, on the quadrant's images under the group, and images − trained. A key is
     missing where the run has no such evaluation; None where it has neither.
@@ -132,10 +133,12 @@ def read_transfer(run: Path) -> dict | None:
 def _transfer_numbers(data: dict) -> tuple[str, dict]:
     if data["trained_on"] == "all":
         every = data["quadrants"]["all"]
+        policy, random_skill = float(every["return"]), float(every["random_skill"]["return"])
         return "everywhere", {
-            "return": float(every["return"]),
-            "random_skill": float(every["random_skill"]["return"]),
+            "return": policy,
+            "random_skill": random_skill,
             "stand_still": float(every["stand_still"]["return"]),
+            "over_random_skill": policy - random_skill,
         }
     test = data["orbit_test"]
     trained, images = float(test["return_trained"]), test["return_images"]

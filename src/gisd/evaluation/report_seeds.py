@@ -88,6 +88,21 @@ class SeedNumbers:
     transfer: dict | None = None
     """The downstream evaluations inside the run folder (`report_runs.read_transfer`)."""
 
+    def transfer_value(self, kind: str, key: str) -> float | None:
+        """`key` of the run's downstream evaluation `kind` ("everywhere" or "transfer"), None where it has none."""
+        return ((self.transfer or {}).get(kind) or {}).get(key)
+
+
+TRANSFER_COLUMNS = [
+    ("everywhere", "return"),
+    ("everywhere", "random_skill"),
+    ("everywhere", "stand_still"),
+    ("transfer", "return_trained"),
+    ("transfer", "return_images"),
+    ("transfer", "gap"),
+]
+"""The downstream numbers of a run that a report tables and writes per seed: (evaluation, key) of `read_transfer`."""
+
 
 def seed_numbers(run: Path, auc_range: tuple[float, float] | None) -> SeedNumbers:
     x, y = metric_series(run, "coverage")
@@ -158,19 +173,13 @@ def write_seeds_csv(numbers: dict[str, list[SeedNumbers]], levels: list[float], 
             "orbit_error",
             "set_asymmetry_cells",
             "set_asymmetry_trajectories",
-            "downstream_return",
-            "downstream_random_skill",
-            "downstream_stand_still",
-            "transfer_return_trained",
-            "transfer_return_images",
-            "transfer_gap",
         ]
+        + [f"{'downstream' if kind == 'everywhere' else kind}_{key}" for kind, key in TRANSFER_COLUMNS]
         + [f"steps_to_{lv:.4g}" for lv in levels]
     )
     for name, ns in numbers.items():
         for n in ns:
             o = n.orbit or {}
-            every, moved = (n.transfer or {}).get("everywhere", {}), (n.transfer or {}).get("transfer", {})
             x, y = metric_series(n.run, "coverage")
             w.writerow(
                 [name, relative(n.run, root), n.seed]
@@ -185,12 +194,7 @@ def write_seeds_csv(numbers: dict[str, list[SeedNumbers]], levels: list[float], 
                         o.get("orbit_error"),
                         o.get("set_asymmetry_cells"),
                         o.get("set_asymmetry_trajectories"),
-                        every.get("return"),
-                        every.get("random_skill"),
-                        every.get("stand_still"),
-                        moved.get("return_trained"),
-                        moved.get("return_images"),
-                        moved.get("gap"),
+                        *(n.transfer_value(kind, key) for kind, key in TRANSFER_COLUMNS),
                         *(st.steps_to_reach(x, y, lv) for lv in levels),
                     )
                 ]

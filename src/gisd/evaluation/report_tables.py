@@ -10,7 +10,7 @@ from gisd.evaluation import statistics as st
 from gisd.evaluation.report_format import estimate, md_table, num, reach_cell
 from gisd.evaluation.report_references import REFERENCE_DRAWS, REFERENCE_NAMES
 from gisd.evaluation.report_runs import metric_series
-from gisd.evaluation.report_seeds import SeedNumbers
+from gisd.evaluation.report_seeds import TRANSFER_COLUMNS, SeedNumbers
 
 
 def coverage_table(numbers: dict[str, list[SeedNumbers]], refs: dict | None, auc_range) -> list[str]:
@@ -117,24 +117,15 @@ def symmetry_table(numbers: dict[str, list[SeedNumbers]]) -> list[str]:
     ] + md_table(head, rows)
 
 
-def _transfer(n: SeedNumbers, kind: str, key: str) -> float | None:
-    return ((n.transfer or {}).get(kind) or {}).get(key)
-
-
-def _over_random_skill(n: SeedNumbers) -> float | None:
-    every = (n.transfer or {}).get("everywhere")
-    return every["return"] - every["random_skill"] if every else None
-
-
 COMPARED = {
     "final coverage (cells)": lambda n: n.final,
     "AUC (cells)": lambda n: n.auc,
     "dead ends reached": lambda n: n.dead_ends,
     "skill-set asymmetry, cells": lambda n: (n.orbit or {}).get("set_asymmetry_cells"),
     "skill-set asymmetry, trajectories": lambda n: (n.orbit or {}).get("set_asymmetry_trajectories"),
-    "downstream return, goals everywhere": lambda n: _transfer(n, "everywhere", "return"),
-    "downstream return minus a random skill's": _over_random_skill,
-    "transfer: images − trained quadrant return": lambda n: _transfer(n, "transfer", "gap"),
+    "downstream return, goals everywhere": lambda n: n.transfer_value("everywhere", "return"),
+    "downstream return minus a random skill's": lambda n: n.transfer_value("everywhere", "over_random_skill"),
+    "transfer: images − trained quadrant return": lambda n: n.transfer_value("transfer", "gap"),
 }
 """The measures on which each GISD method is tested against METRA."""
 
@@ -219,22 +210,16 @@ def transfer_table(numbers: dict[str, list[SeedNumbers]]) -> list[str]:
     there and on its images under the group."""
     if not any(n.transfer for ns in numbers.values() for n in ns):
         return []
-    columns = [
-        ("everywhere", "return"),
-        ("everywhere", "random_skill"),
-        ("everywhere", "stand_still"),
-        ("transfer", "return_trained"),
-        ("transfer", "return_images"),
-        ("transfer", "gap"),
-    ]
     rows = []
     for name, ns in numbers.items():
         cells = []
-        for kind, key in columns:
-            vals = [v for v in (_transfer(n, kind, key) for n in ns) if v is not None]
+        for kind, key in TRANSFER_COLUMNS:
+            vals = [v for v in (n.transfer_value(kind, key) for n in ns) if v is not None]
             cells.append(estimate(vals) + (f", {len(vals)}/{len(ns)} seeds" if vals else ""))
         rows.append([name, *cells])
-    trained_on = sorted({str(_transfer(n, "transfer", "trained_on")) for ns in numbers.values() for n in ns} - {"None"})
+    trained_on = sorted(
+        {q for ns in numbers.values() for n in ns if (q := n.transfer_value("transfer", "trained_on")) is not None}
+    )
     quadrant = f"quadrant {'/'.join(trained_on)}" if trained_on else "one quadrant"
     head = [
         "method",
